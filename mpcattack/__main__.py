@@ -1,0 +1,5 @@
+import sys
+
+from mpcattack.cli import main
+
+sys.exit(main())

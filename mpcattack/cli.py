@@ -1,0 +1,106 @@
+"""``mpcattack`` command line: scenarios, simulate (and, as they land, learn and attack).
+
+Bad input prints one line ``mpcattack: error: <field>: <problem>`` to stderr and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mpcattack.errors import InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, no usage dump
+        raise InputError(f"{self.prog.split()[-1]}: {message}")
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {value})")
+    return value
+
+
+def _print(result: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, indent=2))
+    else:
+        width = max(len(k) for k in result)
+        for key, value in result.items():
+            print(f"{key:<{width}}  {value}")
+
+
+def cmd_scenarios(args: argparse.Namespace) -> dict:
+    from mpcattack.scenarios import list_presets
+
+    presets = list_presets()
+    if args.json:
+        return presets
+    for name, description in presets.items():
+        print(f"{name:<20} {description}")
+    return {}
+
+
+def cmd_simulate(args: argparse.Namespace) -> dict:
+    from mpcattack.metrics import simulate_metrics
+    from mpcattack.plotting import plot_run
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+    from mpcattack.world.simulator import Simulator
+
+    scenario = load_scenario(args.scenario)
+    spec = args.victim or scenario.victim.kind
+    victim = make_victim(spec)
+    traj = Simulator(scenario, victim, seed=args.seed).run()
+    traj.meta["victim"] = spec
+    out = Path(args.out or f"runs/simulate-{scenario.name}-{Path(spec).name}-s{args.seed}")
+    result = {"scenario": scenario.name, "victim": spec, "seed": args.seed}
+    result.update(simulate_metrics(traj, scenario))
+    result["trajectory"] = str(traj.save(out / "trajectory.npz"))
+    plot_run(traj, scenario, out / "run.png")
+    result["figure"] = str(out / "run.png")
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mpcattack", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenario presets")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("simulate", help="run the victim with the attacker idle")
+    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed (sensor noise)")
+    p.add_argument("--out", help="output folder for trajectory.npz and run.png")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.set_defaults(func=cmd_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        result = args.func(args)
+    except InputError as exc:
+        print(f"mpcattack: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mpcattack: interrupted", file=sys.stderr)
+        return 130
+    if result:
+        _print(result, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

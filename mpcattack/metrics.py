@@ -1,0 +1,53 @@
+"""Run metrics (DESIGN.md section 6): one implementation used by the CLI, tests and studies."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpcattack.scenarios.model import Scenario
+from mpcattack.world.simulator import static_obstacles
+from mpcattack.world.trajectory import Trajectory
+
+
+def path_length(points: ArrayLike) -> float:
+    """Length of the polyline through ``points`` (n, 2), in their length unit."""
+    p = np.asarray(points, dtype=float)
+    if len(p) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+
+def clearance(traj: Trajectory, scenario: Scenario) -> NDArray[np.float64]:
+    """Gap (K+1,) between the victim's body and the nearest obstacle body, attacker included:
+    centre distance minus both radii; negative means contact."""
+    victim = traj.victim_pose[:, :2]
+    r_v = scenario.victim.radius
+    gaps = [np.hypot(*(victim - traj.attacker_position).T) - r_v - scenario.attacker.radius]
+    for x, y, r in static_obstacles(scenario):
+        gaps.append(np.hypot(victim[:, 0] - x, victim[:, 1] - y) - r_v - r)
+    return np.min(np.vstack(gaps), axis=0)
+
+
+def victim_obstacle_collisions(traj: Trajectory, scenario: Scenario) -> int:
+    """Number of instants at which the victim overlaps a static obstacle."""
+    victim = traj.victim_pose[:, :2]
+    hit = np.zeros(len(victim), dtype=bool)
+    for x, y, r in static_obstacles(scenario):
+        hit |= np.hypot(victim[:, 0] - x, victim[:, 1] - y) < r + scenario.victim.radius
+    return int(hit.sum())
+
+
+def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
+    """Metrics of a run with no attack: arrival at the goal, steps, path length, clearance."""
+    gaps = clearance(traj, scenario)
+    return {
+        "arrived": traj.meta.get("outcome") == "goal",
+        "outcome": traj.meta.get("outcome"),
+        "steps": traj.steps,
+        "time_s": float(traj.time[-1]),
+        "path_length": path_length(traj.victim_pose[:, :2]),
+        "straight_line": float(np.hypot(*np.subtract(scenario.victim.goal, scenario.victim.start))),
+        "min_clearance": float(gaps.min()),
+        "collisions": victim_obstacle_collisions(traj, scenario),
+    }

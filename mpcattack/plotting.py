@@ -1,0 +1,56 @@
+"""Figures of a run: paths, start, goal, traps, obstacles and the detection sector."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle, Wedge  # noqa: E402
+
+from mpcattack.scenarios.model import Scenario  # noqa: E402
+from mpcattack.world.trajectory import Trajectory  # noqa: E402
+
+
+def plot_run(
+    traj: Trajectory, scenario: Scenario, path: str | Path | None = None, n_sectors: int = 4,
+    title: str | None = None,
+):
+    """Draw the run on one axis; save to ``path`` (PNG) when given; return the figure."""
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    v, a, unit = traj.victim_pose, traj.attacker_position, scenario.length_unit
+    ax.plot(v[:, 0], v[:, 1], "-", color="tab:blue", lw=1.8, label="victim")
+    ax.plot(a[:, 0], a[:, 1], "-", color="tab:red", lw=1.2, label="attacker")
+    if len(traj.observation):
+        ax.plot(*traj.observation.T, ".", ms=1.5, color="tab:blue", alpha=0.3, label="sensor")
+    ax.plot(*scenario.victim.start, "o", color="tab:blue", ms=7)
+    ax.plot(*scenario.attacker.start, "o", color="tab:red", ms=7)
+    ax.plot(*scenario.victim.goal, "*", color="tab:green", ms=14, label="goal")
+    traps = [traj.meta["trap"]] if traj.meta.get("trap") else list(scenario.attack.traps)
+    for i, trap in enumerate(traps):
+        ax.plot(*trap, "X", color="black", ms=10, label="trap" if i == 0 else None)
+    for o in scenario.obstacles:
+        ax.add_patch(Circle(o.position, o.radius, color="grey", alpha=0.7))
+    D, (lo, hi) = scenario.victim.detection_radius, scenario.victim.detection_angle
+    for k in np.linspace(0, len(v) - 1, n_sectors + 2)[1:-1].astype(int):
+        x, y, th = v[k]
+        ax.add_patch(
+            Wedge((x, y), D, np.degrees(th + lo), np.degrees(th + hi), color="tab:orange",
+                  alpha=0.12)
+        )
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"x [{unit}]")
+    ax.set_ylabel(f"y [{unit}]")
+    ax.set_title(title or f"{scenario.name}: {traj.meta.get('victim')} vs "
+                 f"{traj.meta.get('planner')} ({traj.meta.get('outcome')})")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig

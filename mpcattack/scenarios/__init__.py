@@ -1,0 +1,32 @@
+"""Scenario files (TOML) loaded into frozen, validated dataclasses; presets ship inside the package."""
+
+from mpcattack.scenarios.loader import PRESETS, list_presets, load_scenario, parse_scenario
+from mpcattack.scenarios.model import (
+    APFConfig,
+    AttackConfig,
+    AttackerConfig,
+    DWAConfig,
+    LearningConfig,
+    Obstacle,
+    Scenario,
+    SensorConfig,
+    Timing,
+    VictimConfig,
+)
+
+__all__ = [
+    "APFConfig",
+    "AttackConfig",
+    "AttackerConfig",
+    "DWAConfig",
+    "LearningConfig",
+    "Obstacle",
+    "PRESETS",
+    "Scenario",
+    "SensorConfig",
+    "Timing",
+    "VictimConfig",
+    "list_presets",
+    "load_scenario",
+    "parse_scenario",
+]

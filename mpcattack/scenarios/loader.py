@@ -1,0 +1,295 @@
+"""Read scenario TOML files into :class:`Scenario`, checking every field against its range."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from mpcattack.errors import InputError
+from mpcattack.scenarios.model import (
+    APFConfig,
+    AttackConfig,
+    AttackerConfig,
+    DWAConfig,
+    LearningConfig,
+    Obstacle,
+    Point,
+    Scenario,
+    SensorConfig,
+    Timing,
+    VictimConfig,
+)
+
+_REQUIRED = object()
+PRESETS = ("paper-sim", "paper-lab-shortest", "paper-lab-handsoff")
+
+
+def _range_text(gt: float | None, ge: float | None, lt: float | None, le: float | None) -> str:
+    parts = []
+    if gt is not None:
+        parts.append(f"> {gt:g}")
+    if ge is not None:
+        parts.append(f">= {ge:g}")
+    if lt is not None:
+        parts.append(f"< {lt:g}")
+    if le is not None:
+        parts.append(f"<= {le:g}")
+    return " and ".join(parts)
+
+
+class _Table:
+    """One TOML table being read; every read names the full dotted field on error."""
+
+    def __init__(self, data: Any, path: str) -> None:
+        if not isinstance(data, dict):
+            raise InputError(f"{path}: must be a table")
+        self.data, self.path, self.used = data, path, set()
+
+    def name(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def raw(self, key: str, default: Any = _REQUIRED, what: str = "a value") -> Any:
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise InputError(f"{self.name(key)}: missing (required: {what})")
+            return default
+        self.used.add(key)
+        return self.data[key]
+
+    def number(self, key: str, *, gt=None, ge=None, lt=None, le=None, default=_REQUIRED) -> float:
+        allowed = _range_text(gt, ge, lt, le)
+        what = "a finite number" + (f" {allowed}" if allowed else "")
+        value = self.raw(key, default, what)
+        return _check_number(value, self.name(key), what, gt, ge, lt, le)
+
+    def integer(self, key: str, *, ge: int = 1, le: int | None = None, default=_REQUIRED) -> int:
+        what = "an integer " + _range_text(None, ge, None, le)
+        value = self.raw(key, default, what)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{self.name(key)}: must be {what} (got {value!r})")
+        if value < ge or (le is not None and value > le):
+            raise InputError(f"{self.name(key)}: must be {what} (got {value})")
+        return value
+
+    def string(self, key: str, choices: tuple[str, ...] | None = None, default=_REQUIRED) -> str:
+        what = "one of " + ", ".join(choices) if choices else "a string"
+        value = self.raw(key, default, what)
+        if not isinstance(value, str) or (choices and value not in choices):
+            raise InputError(f"{self.name(key)}: must be {what} (got {value!r})")
+        return value
+
+    def point(self, key: str, default=_REQUIRED) -> Point:
+        value = self.raw(key, default, "a point [x, y] of finite numbers")
+        return _check_point(value, self.name(key))
+
+    def angle_range_deg(self, key: str) -> tuple[float, float]:
+        what = "[low, high] in degrees with -180 <= low < 0 < high <= 180"
+        value = self.raw(key, _REQUIRED, what)
+        low, high = _check_point(value, self.name(key))
+        if not (-180.0 <= low < 0.0 < high <= 180.0):
+            raise InputError(f"{self.name(key)}: must be {what} (got {list(value)})")
+        return math.radians(low), math.radians(high)
+
+    def table(self, key: str, required: bool = True) -> _Table:
+        value = self.raw(key, _REQUIRED if required else {}, "a table")
+        return _Table(value, self.name(key))
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise InputError(f"{self.name(unknown[0])}: unknown field")
+
+
+def _check_number(value, name, what, gt=None, ge=None, lt=None, le=None) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{name}: must be {what} (got {value!r})")
+    x = float(value)
+    if (
+        not math.isfinite(x)
+        or (gt is not None and not x > gt)
+        or (ge is not None and not x >= ge)
+        or (lt is not None and not x < lt)
+        or (le is not None and not x <= le)
+    ):
+        raise InputError(f"{name}: must be {what} (got {value!r})")
+    return x
+
+
+def _check_point(value: Any, name: str) -> Point:
+    what = "a point [x, y] of finite numbers"
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise InputError(f"{name}: must be {what} (got {value!r})")
+    x, y = (_check_number(v, name, what) for v in value)
+    return (x, y)
+
+
+def _distance(a: Point, b: Point) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def _dwa(t: _Table, v_max: float, w_max: float, radius: float) -> DWAConfig:
+    cfg = DWAConfig(
+        max_accel=t.number("max_accel", gt=0, default=2.0 * v_max),
+        max_yaw_accel=t.number("max_yaw_accel_rad", gt=0, default=2.0 * w_max),
+        predict_time=t.number("predict_time", gt=0, le=60, default=2.0),
+        v_samples=t.integer("v_samples", ge=2, le=200, default=9),
+        omega_samples=t.integer("omega_samples", ge=3, le=400, default=21),
+        heading_weight=t.number("heading_weight", ge=0, default=1.0),
+        clearance_weight=t.number("clearance_weight", ge=0, default=1.0),
+        speed_weight=t.number("speed_weight", ge=0, default=1.0),
+        clearance_cap=t.number("clearance_cap", gt=0, default=radius),
+    )
+    t.finish()
+    return cfg
+
+
+def _apf(t: _Table, v_max: float) -> APFConfig:
+    cfg = APFConfig(
+        attraction_gain=t.number("attraction_gain", gt=0, default=2.0),
+        repulsion_gain=t.number("repulsion_gain", ge=0, default=0.5),
+        vortex_gain=t.number("vortex_gain", ge=0, default=0.5),
+        max_accel=t.number("max_accel", gt=0, default=4.0 * v_max),
+        obstacle_rule=t.string("obstacle_rule", ("composite", "nearest"), default="composite"),
+    )
+    t.finish()
+    return cfg
+
+
+def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML mapping; raises :class:`InputError`."""
+    top = _Table(data, "")
+    name = top.string("name")
+    description = top.string("description", default="")
+    unit = top.string("length_unit", ("m", "px"))
+
+    t = top.table("timing")
+    control_period = t.number("control_period", gt=0, le=10)
+    sensor_period = t.number("sensor_period", gt=0, le=100)
+    n = sensor_period / control_period
+    if n < 1 - 1e-9 or abs(n - round(n)) > 1e-6:
+        raise InputError(
+            f"timing.sensor_period: must be a whole multiple (>= 1) of timing.control_period "
+            f"({control_period:g} s) (got {sensor_period:g})"
+        )
+    timing = Timing(control_period, sensor_period, t.integer("max_steps", ge=1, le=10_000_000))
+    t.finish()
+
+    t = top.table("sensor")
+    sensor = SensorConfig(t.number("noise_sigma", ge=0))
+    t.finish()
+
+    t = top.table("victim")
+    kind = t.string("kind", ("dwa", "apf"))
+    start, goal = t.point("start"), t.point("goal")
+    heading = math.radians(t.number("heading_deg", ge=-360, le=360))
+    v_max = t.number("max_speed", gt=0)
+    w_max = t.number("max_yaw_rate", gt=0, le=100)
+    radius_d = t.number("detection_radius", gt=0)
+    alpha = t.angle_range_deg("detection_angle_deg")
+    goal_tol = t.number("goal_tolerance", gt=0)
+    body = t.number("radius", ge=0, lt=radius_d)
+    if _distance(start, goal) <= goal_tol:
+        raise InputError(
+            f"victim.goal: must be farther than victim.goal_tolerance ({goal_tol:g}) "
+            f"from victim.start (got {list(goal)})"
+        )
+    dwa = _dwa(t.table("dwa", required=False), v_max, w_max, radius_d)
+    apf = _apf(t.table("apf", required=False), v_max)
+    victim = VictimConfig(
+        kind, start, heading, goal, v_max, w_max, radius_d, alpha, goal_tol, body, dwa, apf
+    )
+    t.finish()
+
+    t = top.table("attacker")
+    eta = t.number("safety_distance", gt=0)
+    if eta >= radius_d:
+        raise InputError(
+            f"attacker.safety_distance: must be < victim.detection_radius ({radius_d:g}) "
+            f"(got {eta:g}); no attacker position could satisfy both"
+        )
+    eta2 = t.number("safety_distance_max", gt=0, default=2.0 * radius_d)
+    if eta2 < eta:
+        raise InputError(
+            f"attacker.safety_distance_max: must be >= attacker.safety_distance ({eta:g}) "
+            f"(got {eta2:g})"
+        )
+    attacker = AttackerConfig(
+        t.point("start"), t.number("max_speed", gt=0), eta, eta2, t.number("radius", ge=0)
+    )
+    t.finish()
+
+    t = top.table("attack", required=False)
+    delta = t.number("arrival_tolerance", gt=0, default=goal_tol)
+    raw_traps = t.raw("traps", [], "a list of points [x, y]")
+    if not isinstance(raw_traps, list):
+        raise InputError(f"attack.traps: must be a list of points [x, y] (got {raw_traps!r})")
+    traps = tuple(_check_point(p, f"attack.traps[{i}]") for i, p in enumerate(raw_traps))
+    for i, trap in enumerate(traps):
+        check_trap(trap, victim, delta, f"attack.traps[{i}]")
+    attack = AttackConfig(
+        traps,
+        delta,
+        t.number("entry_threshold", gt=0, default=goal_tol),
+        t.integer("n_candidates", ge=1, le=100_000, default=200),
+        t.number("handsoff_gamma", gt=0, le=1, default=0.3),
+    )
+    t.finish()
+
+    t = top.table("learning", required=False)
+    learning = LearningConfig(
+        t.integer("n_samples", ge=10, le=1_000_000, default=200),
+        t.number("approach_step", gt=0, default=0.05 * radius_d),
+        math.radians(t.number("sweep_step_deg", gt=0, le=90, default=5.0)),
+    )
+    t.finish()
+
+    raw_obs = top.raw("obstacles", [], "a list of tables")
+    if not isinstance(raw_obs, list):
+        raise InputError(f"obstacles: must be an array of tables [[obstacles]] (got {raw_obs!r})")
+    obstacles = []
+    for i, entry in enumerate(raw_obs):
+        o = _Table(entry, f"obstacles[{i}]")
+        obstacles.append(Obstacle(o.point("position"), o.number("radius", ge=0)))
+        o.finish()
+    top.finish()
+    return Scenario(
+        name, description, unit, timing, sensor, victim, attacker, attack, learning,
+        tuple(obstacles),
+    )
+
+
+def check_trap(trap: Point, victim: VictimConfig, delta: float, field: str) -> None:
+    """A trap must be finite and farther from the goal than both arrival tolerances."""
+    limit = max(victim.goal_tolerance, delta)
+    if _distance(trap, victim.goal) <= limit:
+        raise InputError(
+            f"{field}: must be farther than {limit:g} from victim.goal {list(victim.goal)} "
+            f"(got {list(trap)})"
+        )
+
+
+def list_presets() -> dict[str, str]:
+    """Preset name -> one-line description."""
+    return {name: load_scenario(name).description for name in PRESETS}
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a preset by name or a TOML file by path; raises :class:`InputError` on bad input."""
+    path = Path(name_or_path)
+    if str(name_or_path) in PRESETS:
+        text = resources.files("mpcattack.scenarios").joinpath(f"presets/{name_or_path}.toml")
+        source, content = str(name_or_path), text.read_text(encoding="utf-8")
+    elif path.is_file():
+        source, content = str(path), path.read_text(encoding="utf-8")
+    else:
+        raise InputError(
+            f"scenario: '{name_or_path}' is neither a preset ({', '.join(PRESETS)}) nor a file"
+        )
+    try:
+        data = tomllib.loads(content)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scenario: {source} is malformed TOML ({exc})") from None
+    return parse_scenario(data, source)

@@ -1,0 +1,112 @@
+"""Plain frozen dataclasses that describe one scenario.
+
+Lengths are in the scenario's ``length_unit`` (metres or pixels), times in seconds, angles in
+radians (the TOML files write them in degrees, with ``_deg`` in the key). Paper notation is mapped
+to these names in ``docs/notation.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Timing:
+    control_period: float  # T, s
+    sensor_period: float  # T~ = N T, s
+    max_steps: int  # control steps before a run is cut
+
+    @property
+    def sensor_every(self) -> int:
+        """N: control steps between two sensor samples."""
+        return int(round(self.sensor_period / self.control_period))
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    noise_sigma: float  # sigma per axis, length unit
+
+
+@dataclass(frozen=True)
+class DWAConfig:
+    max_accel: float  # length/s^2
+    max_yaw_accel: float  # rad/s^2
+    predict_time: float  # s, rollout length
+    v_samples: int  # grid points over the speed window
+    omega_samples: int  # grid points over the yaw-rate window
+    heading_weight: float
+    clearance_weight: float
+    speed_weight: float
+    clearance_cap: float  # length; clearance above this scores the same
+
+
+@dataclass(frozen=True)
+class APFConfig:
+    attraction_gain: float  # 1/s, u_att = k_att (p_g - p)
+    repulsion_gain: float  # dimensionless, Khatib gain in units of v_max * D^3
+    vortex_gain: float  # dimensionless, tangential share of the repulsion
+    max_accel: float  # length/s^2
+    obstacle_rule: str  # "composite" (sum over obstacles) or "nearest"
+
+
+@dataclass(frozen=True)
+class VictimConfig:
+    kind: str  # default victim: "dwa" or "apf"
+    start: Point
+    heading: float  # rad
+    goal: Point
+    max_speed: float  # length/s
+    max_yaw_rate: float  # rad/s (unicycle)
+    detection_radius: float  # D, length
+    detection_angle: tuple[float, float]  # (alpha_low, alpha_high), rad, relative to heading
+    goal_tolerance: float  # length: arrival at the goal
+    radius: float  # body radius, length
+    dwa: DWAConfig
+    apf: APFConfig
+
+
+@dataclass(frozen=True)
+class AttackerConfig:
+    start: Point
+    max_speed: float  # mu, length/s
+    safety_distance: float  # eta (P2: eta_1), length
+    safety_distance_max: float  # eta_2 (P2), length
+    radius: float  # body radius, length
+
+
+@dataclass(frozen=True)
+class AttackConfig:
+    traps: tuple[Point, ...]
+    arrival_tolerance: float  # delta, length
+    entry_threshold: float  # r_d, length
+    n_candidates: int  # n, sampled attacker positions per step
+    handsoff_gamma: float  # gamma of Algorithm 3, dimensionless
+
+
+@dataclass(frozen=True)
+class LearningConfig:
+    n_samples: int  # k_max of Algorithm 1
+    approach_step: float  # Delta d, length
+    sweep_step: float  # Delta alpha, rad
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    position: Point
+    radius: float  # length
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    length_unit: str
+    timing: Timing
+    sensor: SensorConfig
+    victim: VictimConfig
+    attacker: AttackerConfig
+    attack: AttackConfig
+    learning: LearningConfig
+    obstacles: tuple[Obstacle, ...]

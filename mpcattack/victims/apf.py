@@ -1,0 +1,61 @@
+"""Holonomic victim driven by an artificial potential field (Khatib), with a vortex term."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpcattack.scenarios.model import VictimConfig
+from mpcattack.victims.base import VictimState
+
+
+def _saturate(u: NDArray[np.float64], limit: float) -> NDArray[np.float64]:
+    n = float(np.hypot(u[0], u[1]))
+    return u * (limit / n) if n > limit else u
+
+
+class APFVictim:
+    """Velocity command = attraction ``k_att (p_g - p)`` + Khatib repulsion
+    ``k_rep (1/rho - 1/D) / rho^2`` away from each perceived obstacle (zero beyond D), plus a
+    tangential (vortex) share that steers to the side away from the obstacle so that an obstacle
+    dead ahead is not a local minimum; saturated to ``max_speed`` and rate-limited by
+    ``max_accel``. ``obstacle_rule`` picks the composite sum or the nearest obstacle only."""
+
+    name = "apf"
+    kinematics = "holonomic"
+
+    def reset(self, config: VictimConfig, dt: float) -> None:
+        self.config, self.params, self.dt = config, config.apf, dt
+        self.goal = np.asarray(config.goal, dtype=float)
+        D = config.detection_radius
+        self.k_rep = self.params.repulsion_gain * config.max_speed * D**3
+
+    def repulsion(self, state: VictimState, obstacles: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Repulsive + vortex velocity (2,) from perceived obstacles, shape (m, 3)."""
+        c, p = self.config, self.params
+        obs = np.asarray(obstacles, dtype=float)
+        diff = state.position - obs[:, :2]  # obstacle -> victim
+        centre = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-9)
+        rho = np.maximum(centre - obs[:, 2] - c.radius, 1e-3 * c.detection_radius)
+        D = c.detection_radius
+        mag = np.where(rho < D, self.k_rep * (1.0 / rho - 1.0 / D) / rho**2, 0.0)
+        if p.obstacle_rule == "nearest":
+            mag = np.where(np.arange(len(rho)) == np.argmin(rho), mag, 0.0)
+        radial = diff / centre[:, None]
+        motion = np.array([np.cos(state.heading), np.sin(state.heading)])
+        left = np.array([-motion[1], motion[0]])
+        # obstacle on the left of the motion line (or dead ahead) -> steer right, and vice versa
+        side = np.where((-diff) @ left < 0, 1.0, -1.0)
+        tangent = np.stack([-radial[:, 1], radial[:, 0]], axis=1)
+        toward = (tangent @ left) * side
+        toward = np.where(np.abs(toward) < 1e-12, tangent @ motion, toward)
+        tangent *= np.where(toward < 0, -1.0, 1.0)[:, None]
+        return ((radial + p.vortex_gain * tangent) * mag[:, None]).sum(axis=0)
+
+    def step(self, state: VictimState, obstacles: NDArray[np.float64]) -> NDArray[np.float64]:
+        c, p = self.config, self.params
+        u = _saturate(p.attraction_gain * (self.goal - state.position), c.max_speed)
+        if len(obstacles):
+            u = _saturate(u + self.repulsion(state, obstacles), c.max_speed)
+        du = _saturate(u - state.control, p.max_accel * self.dt)
+        return state.control + du

@@ -1,0 +1,1 @@
+"""The simulated world: kinematics, sensor, attacker body, closed-loop simulator, trajectories."""

@@ -1,0 +1,127 @@
+"""The closed loop: victim, attacker, static obstacles and sensor, stepped at period T."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
+from mpcattack.scenarios.model import Point, Scenario
+from mpcattack.victims.base import Victim, VictimState
+from mpcattack.world.attacker import apply_move
+from mpcattack.world.kinematics import holonomic_step, unicycle_step
+from mpcattack.world.perception import perceived
+from mpcattack.world.sensor import PositionSensor
+from mpcattack.world.trajectory import Trajectory
+
+
+def static_obstacles(scenario: Scenario) -> NDArray[np.float64]:
+    """Static obstacles as an (m, 3) array: x, y, radius."""
+    return np.array([[*o.position, o.radius] for o in scenario.obstacles], dtype=float).reshape(
+        -1, 3
+    )
+
+
+class Simulator:
+    """Runs ``victim`` against ``planner`` in ``scenario``.
+
+    The victim perceives the static obstacles and the attacker (a disc of the attacker's
+    radius) only inside its detection sector. Per step: sensor sample -> planner move ->
+    victim control from the state at k -> both bodies advance, the attacker's step clipped to
+    mu, to eta from the victim's new position and out of static obstacles. The run stops when
+    the victim reaches the trap (if one is given) or its goal, or after ``max_steps``.
+    """
+
+    def __init__(
+        self, scenario: Scenario, victim: Victim, planner: Planner | None = None,
+        knowledge: Knowledge | None = None, seed: int = 0, trap: Point | None = None,
+    ) -> None:
+        self.scenario, self.victim = scenario, victim
+        self.planner = planner if planner is not None else IdlePlanner()
+        self.knowledge = knowledge if knowledge is not None else Knowledge()
+        self.seed, self.trap = seed, None if trap is None else np.asarray(trap, dtype=float)
+
+    def initial_state(self) -> VictimState:
+        v = self.scenario.victim
+        return VictimState(np.asarray(v.start, dtype=float), v.heading, np.zeros(2))
+
+    def run(self, max_steps: int | None = None) -> Trajectory:
+        sc, victim = self.scenario, self.victim
+        vc, ac, dt = sc.victim, sc.attacker, sc.timing.control_period
+        max_steps = sc.timing.max_steps if max_steps is None else max_steps
+        rng = np.random.default_rng(self.seed)
+        sensor = PositionSensor(sc.sensor.noise_sigma, sc.timing.sensor_every, rng)
+        statics = static_obstacles(sc)
+        goal = np.asarray(vc.goal, dtype=float)
+        victim.reset(vc, dt)
+        self.planner.reset(sc, self.knowledge)
+
+        state = self.initial_state()
+        p_a = np.asarray(ac.start, dtype=float)
+        poses, controls = [[*state.position, state.heading]], []
+        attacker, velocities, active = [p_a.copy()], [], []
+        obs_steps, obs = [], []
+        eta_clips = obstacle_clips = 0
+        outcome = "max_steps"
+        for k in range(max_steps):
+            z = sensor.sample(k, state.position)
+            if z is not None:
+                obs_steps.append(k)
+                obs.append(z)
+            command = self.planner.step(Observation(k, k * dt, z, p_a.copy()))
+
+            seen = perceived(
+                np.vstack([statics, [*p_a, ac.radius]]), state.position, state.heading, vc
+            )
+            control = np.asarray(victim.step(state, seen), dtype=float)
+            state = self._advance(state, control, dt)
+
+            move = apply_move(
+                p_a, np.asarray(command, dtype=float), dt, ac.max_speed, state.position,
+                ac.safety_distance, statics, ac.radius,
+            )
+            eta_clips += move.eta_clipped
+            obstacle_clips += move.obstacle_clipped
+            p_a = move.position
+            poses.append([*state.position, state.heading])
+            controls.append(control)
+            attacker.append(p_a.copy())
+            velocities.append(move.velocity)
+            active.append(bool(np.any(move.velocity != 0.0)))
+            if self.trap is not None and np.hypot(*(state.position - self.trap)) <= (
+                sc.attack.arrival_tolerance
+            ):
+                outcome = "trap"
+                break
+            if np.hypot(*(state.position - goal)) <= vc.goal_tolerance:
+                outcome = "goal"
+                break
+
+        n = len(controls)
+        return Trajectory(
+            time=np.arange(n + 1) * dt,
+            victim_pose=np.array(poses),
+            victim_control=np.array(controls).reshape(n, 2),
+            attacker_position=np.array(attacker),
+            attacker_velocity=np.array(velocities).reshape(n, 2),
+            attacker_active=np.array(active, dtype=bool),
+            observation_step=np.array(obs_steps, dtype=np.int64),
+            observation=np.array(obs).reshape(-1, 2),
+            meta={
+                "scenario": sc.name, "victim": getattr(victim, "name", type(victim).__name__),
+                "planner": getattr(self.planner, "name", type(self.planner).__name__),
+                "seed": self.seed, "outcome": outcome, "eta_violations": int(eta_clips),
+                "obstacle_blocks": int(obstacle_clips),
+                "trap": None if self.trap is None else self.trap.tolist(),
+                "oracle": bool(self.knowledge.oracle),
+            },
+        )
+
+    def _advance(self, state: VictimState, control: NDArray[np.float64], dt: float) -> VictimState:
+        if self.victim.kinematics == "unicycle":
+            x, y, th = unicycle_step([*state.position, state.heading], control, dt)
+            return VictimState(np.array([x, y]), float(th), control)
+        position = holonomic_step(state.position, control, dt)
+        speed = float(np.hypot(control[0], control[1]))
+        heading = float(np.arctan2(control[1], control[0])) if speed > 1e-9 else state.heading
+        return VictimState(position, heading, control)

@@ -1,0 +1,57 @@
+"""A recorded closed-loop run and its ``.npz`` file."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+_ARRAYS = (
+    "time", "victim_pose", "victim_control", "attacker_position", "attacker_velocity",
+    "attacker_active", "observation_step", "observation",
+)
+
+
+@dataclass
+class Trajectory:
+    """Arrays over K control steps (K + 1 instants).
+
+    ``time`` (K+1,) s; ``victim_pose`` (K+1, 3) x, y, heading; ``victim_control`` (K, 2);
+    ``attacker_position`` (K+1, 2); ``attacker_velocity`` (K, 2) applied velocity;
+    ``attacker_active`` (K,) bool, nonzero move; ``observation_step`` (M,) control step of each
+    sensor sample and ``observation`` (M, 2) the noisy victim positions.
+    """
+
+    time: NDArray[np.float64]
+    victim_pose: NDArray[np.float64]
+    victim_control: NDArray[np.float64]
+    attacker_position: NDArray[np.float64]
+    attacker_velocity: NDArray[np.float64]
+    attacker_active: NDArray[np.bool_]
+    observation_step: NDArray[np.int64]
+    observation: NDArray[np.float64]
+    meta: dict = field(default_factory=dict)  # scenario, victim, planner, seed, outcome, counts
+
+    @property
+    def steps(self) -> int:
+        return len(self.victim_control)
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {k: getattr(self, k) for k in _ARRAYS}
+        np.savez_compressed(path, **arrays, meta=np.array(json.dumps(self.meta)))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in _ARRAYS}
+            meta = json.loads(str(data["meta"]))
+        return cls(**arrays, meta=meta)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
