@@ -60,7 +60,8 @@ def in_detection_area(
 ) -> NDArray[np.bool_] | bool:
     """Membership in A_d(p_v) (paper eq. 17): ``||p - p_v|| < D`` and bearing in ``alpha``.
 
-    ``alpha = (alpha_low, alpha_high)`` (rad, relative to ``heading``). ``points`` has shape (2,) or (n, 2); the result is a bool or a bool array of shape (n,).
+    ``alpha = (alpha_low, alpha_high)`` (rad, relative to ``heading``). ``points`` has shape (2,)
+    or (n, 2); the result is a bool or a bool array of shape (n,).
     The radius bound is strict and the angle bounds are inclusive, as in eq. (17).
     """
     p = np.asarray(points, dtype=float)
