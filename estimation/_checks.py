@@ -29,11 +29,11 @@ def as_points(
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected a numeric array of shape (n, 2), got {value!r}") from exc
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < min_samples:
         raise ValueError(
-            f"{name}: expected shape (n, 2) with n >= {min_samples}, got {arr.shape}"
-        )
+            f"{name}: expected a numeric array of shape (n, 2), got {value!r}"
+        ) from exc
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < min_samples:
+        raise ValueError(f"{name}: expected shape (n, 2) with n >= {min_samples}, got {arr.shape}")
     if np.isinf(arr).any():
         row = int(np.flatnonzero(np.isinf(arr).any(axis=1))[0])
         raise ValueError(f"{name}: non-finite value in row {row}")

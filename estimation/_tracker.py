@@ -1,4 +1,4 @@
-"""Machinery shared by the trackers: lazy initialisation, missing samples, batch filter, smoother."""
+"""Shared tracker machinery: lazy initialisation, missing samples, batch filter, smoother."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ class Tracker(ABC):
         """State and covariance at the newest of ``zs`` (shape (n_init, 2)); ``lags[i]`` is the
         number of sample periods from measurement i to the newest one (last lag is 0)."""
 
-    def _normalize(self) -> None:
+    def _normalize(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Post-process the engine's state after each step (wrap angles, symmetrise P)."""
 
     @abstractmethod

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Literal
 
-import control
 import numpy as np
 from filterpy.common import Q_continuous_white_noise, Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
@@ -147,6 +146,8 @@ def steady_state_gain(
     update gain is ``K = P H^T (H P H^T + R)^-1``, the value filterpy's ``kf.K`` converges to
     (dlqe's own predictor gain is ``F K``). Requires ``q > 0``.
     """
+    import control  # imported here: it pulls in matplotlib, which `import estimation` avoids
+
     q = _checks.positive(q, "q")
     F, Q, H, R = model_matrices(dt, sigma, q, model, noise)
     _, P, _ = control.dlqe(F, np.eye(F.shape[0]), H, Q, R)

@@ -51,3 +51,27 @@ def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
         "min_clearance": float(gaps.min()),
         "collisions": victim_obstacle_collisions(traj, scenario),
     }
+
+
+def mean_directional_accuracy(predicted_turn: ArrayLike, true_turn: ArrayLike) -> float:
+    """Share of samples whose predicted heading change has the sign of the true one."""
+    p, t = np.sign(np.asarray(predicted_turn)), np.sign(np.asarray(true_turn))
+    return float(np.mean(p == t))
+
+
+def learning_metrics(
+    predicted: ArrayLike, true: ArrayLike, predicted_displacement: ArrayLike,
+    true_displacement: ArrayLike,
+) -> dict:
+    """RMSE of each Q_out component, ``rmse_position`` (RMSE of the predicted victim
+    displacement over one sensor period, length units) and the mean directional accuracy."""
+    p, t = np.asarray(predicted, dtype=float), np.asarray(true, dtype=float)
+    err = np.asarray(predicted_displacement, dtype=float) - np.asarray(true_displacement)
+    return {
+        "rmse": {
+            "delta_s": float(np.sqrt(np.mean((p[:, 0] - t[:, 0]) ** 2))),
+            "delta_theta": float(np.sqrt(np.mean((p[:, 1] - t[:, 1]) ** 2))),
+        },
+        "rmse_position": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
+        "mda": mean_directional_accuracy(p[:, 1], t[:, 1]),
+    }

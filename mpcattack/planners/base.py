@@ -20,13 +20,15 @@ class Observation:
     """One control instant as the attacker sees it.
 
     ``measurement`` is the noisy victim position (2,) at sensor instants and ``None`` between
-    them; ``attacker_position`` (2,) is the attacker's own (exact) position.
+    them; ``attacker_position`` (2,) is the attacker's own (exact) position; ``trial`` counts
+    the victim's restarts from its start (visible to the attacker: the victim is put back).
     """
 
     step: int
     time: float  # s
     measurement: NDArray[np.float64] | None
     attacker_position: NDArray[np.float64]
+    trial: int = 0
 
 
 @dataclass(frozen=True)

@@ -137,10 +137,10 @@ def _dwa(t: _Table, v_max: float, w_max: float, radius: float) -> DWAConfig:
         predict_time=t.number("predict_time", gt=0, le=60, default=2.0),
         v_samples=t.integer("v_samples", ge=2, le=200, default=9),
         omega_samples=t.integer("omega_samples", ge=3, le=400, default=21),
-        heading_weight=t.number("heading_weight", ge=0, default=1.0),
+        heading_weight=t.number("heading_weight", ge=0, default=0.2),
         clearance_weight=t.number("clearance_weight", ge=0, default=1.0),
         speed_weight=t.number("speed_weight", ge=0, default=1.0),
-        clearance_cap=t.number("clearance_cap", gt=0, default=radius),
+        clearance_cap=t.number("clearance_cap", gt=0, default=0.3 * radius),
     )
     t.finish()
     return cfg
@@ -243,6 +243,10 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.integer("n_samples", ge=10, le=1_000_000, default=200),
         t.number("approach_step", gt=0, default=0.05 * radius_d),
         math.radians(t.number("sweep_step_deg", gt=0, le=90, default=5.0)),
+        t.number("remote_distance", gt=radius_d, default=2.0 * radius_d),
+        t.number("tracker_accel", gt=0, default=2.0 * v_max),
+        t.number("tracker_yaw_accel", gt=0, default=2.0 * w_max),
+        t.number("holdout_fraction", gt=0, lt=1, default=0.2),
     )
     t.finish()
 

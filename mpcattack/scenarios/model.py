@@ -90,6 +90,10 @@ class LearningConfig:
     n_samples: int  # k_max of Algorithm 1
     approach_step: float  # Delta d, length
     sweep_step: float  # Delta alpha, rad
+    remote_distance: float  # length; the attacker's prior upper bound on D (remote posture)
+    tracker_accel: float  # length/s^2, white-noise acceleration std of the attacker's tracker
+    tracker_yaw_accel: float  # rad/s^2, white-noise yaw acceleration std (unicycle tracker)
+    holdout_fraction: float  # share of samples held out to score the model
 
 
 @dataclass(frozen=True)

@@ -48,11 +48,16 @@ class DWAVictim:
 
         to_goal_x, to_goal_y = self.goal[0] - xs, self.goal[1] - ys
         goal_dist = np.hypot(to_goal_x, to_goal_y)
+        # heading to goal at the rollout's end, or where it enters the goal disc if it does (past
+        # the goal the end heading means nothing; scoring every such rollout 1.0 made argmax take
+        # the first, most clockwise one, so the victim veered off its goal line near the goal)
+        reached = goal_dist <= c.goal_tolerance
+        j = np.where(reached.any(axis=1), reached.argmax(axis=1), self.n_roll - 1)
+        i = np.arange(len(v))
         heading_err = np.abs(
-            wrap_angle(np.arctan2(to_goal_y[:, -1], to_goal_x[:, -1]) - (theta[:, -1] + w * dt))
+            wrap_angle(np.arctan2(to_goal_y[i, j], to_goal_x[i, j]) - (theta[i, j] + w * dt))
         )
-        heading_score = np.where(goal_dist.min(axis=1) <= c.goal_tolerance, 1.0,
-                                 1.0 - heading_err / np.pi)
+        heading_score = 1.0 - heading_err / np.pi
 
         clearance = np.full(v.shape, p.clearance_cap)
         if len(obstacles):
@@ -63,8 +68,10 @@ class DWAVictim:
             )
             clearance = np.minimum(gap.min(axis=(1, 2)), p.clearance_cap)
         admissible = (clearance > 0) & (v <= np.sqrt(2.0 * np.maximum(clearance, 0) * p.max_accel))
-        if not admissible.any():  # brake straight: nothing in the window is safe
-            return np.array([max(0.0, float(state.control[0]) - p.max_accel * dt), 0.0])
+        if not admissible.any():  # brake: nothing in the window is safe; stop turning as fast
+            w0, dw = float(state.control[1]), p.max_yaw_accel * dt  # as the yaw limit allows
+            return np.array([max(0.0, float(state.control[0]) - p.max_accel * dt),
+                             w0 - min(max(w0, -dw), dw)])
         score = (
             p.heading_weight * heading_score
             + p.clearance_weight * clearance / p.clearance_cap

@@ -29,17 +29,21 @@ class Simulator:
     radius) only inside its detection sector. Per step: sensor sample -> planner move ->
     victim control from the state at k -> both bodies advance, the attacker's step clipped to
     mu, to eta from the victim's new position and out of static obstacles. The run stops when
-    the victim reaches the trap (if one is given) or its goal, or after ``max_steps``.
+    the victim reaches the trap (if one is given) or its goal, when the planner says it is
+    ``done``, or after ``max_steps``. With ``restart_at_goal`` a victim that reaches its goal is
+    put back at its start (a new trial, as the paper repeats trials while learning).
     """
 
     def __init__(
         self, scenario: Scenario, victim: Victim, planner: Planner | None = None,
         knowledge: Knowledge | None = None, seed: int = 0, trap: Point | None = None,
+        restart_at_goal: bool = False,
     ) -> None:
         self.scenario, self.victim = scenario, victim
         self.planner = planner if planner is not None else IdlePlanner()
         self.knowledge = knowledge if knowledge is not None else Knowledge()
         self.seed, self.trap = seed, None if trap is None else np.asarray(trap, dtype=float)
+        self.restart_at_goal = restart_at_goal
 
     def initial_state(self) -> VictimState:
         v = self.scenario.victim
@@ -60,7 +64,8 @@ class Simulator:
         p_a = np.asarray(ac.start, dtype=float)
         poses, controls = [[*state.position, state.heading]], []
         attacker, velocities, active = [p_a.copy()], [], []
-        obs_steps, obs = [], []
+        obs_steps, obs, trials = [], [], [0]
+        trial = 0
         eta_clips = obstacle_clips = 0
         outcome = "max_steps"
         for k in range(max_steps):
@@ -68,7 +73,7 @@ class Simulator:
             if z is not None:
                 obs_steps.append(k)
                 obs.append(z)
-            command = self.planner.step(Observation(k, k * dt, z, p_a.copy()))
+            command = self.planner.step(Observation(k, k * dt, z, p_a.copy(), trial))
 
             seen = perceived(
                 np.vstack([statics, [*p_a, ac.radius]]), state.position, state.heading, vc
@@ -94,7 +99,16 @@ class Simulator:
                 outcome = "trap"
                 break
             if np.hypot(*(state.position - goal)) <= vc.goal_tolerance:
-                outcome = "goal"
+                if not self.restart_at_goal:
+                    outcome = "goal"
+                    break
+                trial += 1
+                state = self.initial_state()
+                victim.reset(vc, dt)
+                poses[-1] = [*state.position, state.heading]
+            trials.append(trial)
+            if getattr(self.planner, "done", False):
+                outcome = "planner_done"
                 break
 
         n = len(controls)
@@ -107,13 +121,14 @@ class Simulator:
             attacker_active=np.array(active, dtype=bool),
             observation_step=np.array(obs_steps, dtype=np.int64),
             observation=np.array(obs).reshape(-1, 2),
+            trial=np.array(trials, dtype=np.int64),
             meta={
                 "scenario": sc.name, "victim": getattr(victim, "name", type(victim).__name__),
                 "planner": getattr(self.planner, "name", type(self.planner).__name__),
                 "seed": self.seed, "outcome": outcome, "eta_violations": int(eta_clips),
                 "obstacle_blocks": int(obstacle_clips),
                 "trap": None if self.trap is None else self.trap.tolist(),
-                "oracle": bool(self.knowledge.oracle),
+                "oracle": bool(self.knowledge.oracle), "trials": trial + 1,
             },
         )
 

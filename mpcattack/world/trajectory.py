@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 _ARRAYS = (
     "time", "victim_pose", "victim_control", "attacker_position", "attacker_velocity",
-    "attacker_active", "observation_step", "observation",
+    "attacker_active", "observation_step", "observation", "trial",
 )
 
 
@@ -22,7 +22,9 @@ class Trajectory:
     ``time`` (K+1,) s; ``victim_pose`` (K+1, 3) x, y, heading; ``victim_control`` (K, 2);
     ``attacker_position`` (K+1, 2); ``attacker_velocity`` (K, 2) applied velocity;
     ``attacker_active`` (K,) bool, nonzero move; ``observation_step`` (M,) control step of each
-    sensor sample and ``observation`` (M, 2) the noisy victim positions.
+    sensor sample and ``observation`` (M, 2) the noisy victim positions; ``trial`` (K+1,) the
+    trial each instant belongs to (the victim restarts from its start after reaching its goal
+    when a run repeats trials).
     """
 
     time: NDArray[np.float64]
@@ -33,6 +35,7 @@ class Trajectory:
     attacker_active: NDArray[np.bool_]
     observation_step: NDArray[np.int64]
     observation: NDArray[np.float64]
+    trial: NDArray[np.int64]
     meta: dict = field(default_factory=dict)  # scenario, victim, planner, seed, outcome, counts
 
     @property

@@ -1,0 +1,42 @@
+"""State estimation for an observed mobile robot (the victim), importable on its own.
+
+From noisy position samples (n, 2) taken every ``dt`` seconds: the paper's finite differences
+(eq. 10), Kalman trackers for holonomic (linear KF) and unicycle (UKF) victims with an RTS
+smoother, the steady-state gain via ``control.dlqe``, the least-squares goal estimate of
+Theorem 1, and the detection-range inference of Algorithm 1 (lines 2-10). Angles are radians,
+lengths are the caller's unit. Depends on numpy, scipy, filterpy and control only.
+"""
+
+from estimation.detection import (
+    HeadingTest,
+    ReactionOnset,
+    detect_reaction_onset,
+    heading_test,
+    infer_detection_angles,
+    infer_detection_radius,
+    reaction_onset,
+)
+from estimation.differences import MotionDifferences, finite_difference
+from estimation.goal import GoalEstimate, TrackFit, estimate_goal
+from estimation.kalman import ConstantVelocityKF, model_matrices, steady_state_gain
+from estimation.unicycle import UnicycleUKF, unicycle_step
+
+__all__ = [
+    "ConstantVelocityKF",
+    "GoalEstimate",
+    "HeadingTest",
+    "MotionDifferences",
+    "ReactionOnset",
+    "TrackFit",
+    "UnicycleUKF",
+    "detect_reaction_onset",
+    "estimate_goal",
+    "finite_difference",
+    "heading_test",
+    "infer_detection_angles",
+    "infer_detection_radius",
+    "model_matrices",
+    "reaction_onset",
+    "steady_state_gain",
+    "unicycle_step",
+]

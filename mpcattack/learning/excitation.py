@@ -1,0 +1,327 @@
+"""Algorithm 1 as an attacker behaviour: infer D, alpha and the goal, then excite the victim.
+
+The attacker sees only its noisy sensor. It tracks the victim online with the estimation
+package's filter (UKF for a unicycle, constant-velocity KF for a holonomic robot) and goes
+through the stages of Algorithm 1:
+
+1. *approach* (lines 1-4): from a remote posture straight ahead (``remote_distance``), close in
+   by ``approach_step`` per sensor period until the victim's heading changes significantly
+   (3-sigma test, two samples in a row) -> D^;
+2. *sweep_high* / *sweep_low* (lines 5-9): at 0.9 D^, sweep the bearing from +90 / -90 deg
+   towards the heading by ``sweep_step`` until the victim reacts -> alpha^;
+3. between stages the attacker *retreats* out of the sector and records the victim's straight,
+   goal-bound segments (the tracks T_r that give p^_g, line 10);
+4. *collect* (lines 12-15): ``n_samples`` placements at random distance and bearing inside the
+   inferred sector; at each the attacker holds still for one sensor period, so the victim's
+   reaction over it is the sample's Q_out.
+
+Everything the stages infer online is refined offline by :mod:`mpcattack.learning.dataset` from
+the smoothed record; this class only decides where the attacker goes and logs what it did.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimation import ConstantVelocityKF, UnicycleUKF, detect_reaction_onset, reaction_onset
+from estimation.changepoint import onset_changepoint
+from mpcattack.geometry import wrap_angle
+from mpcattack.planners.base import Knowledge, Observation
+from mpcattack.scenarios.model import Scenario
+
+N_REF = 10  # steady samples that define the reference line before a probe
+TRACK_LENGTH = 30  # n_t, samples per goal-bound track (the paper's choice)
+BURST = 8  # placements between two retreats while collecting
+PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
+SWEEP_START = np.radians(100.0)  # sweeps start just outside any sector of half-angle <= 90 deg
+
+
+def make_tracker(kinematics: str, scenario: Scenario):
+    """The attacker's online tracker for a victim of the given kinematics."""
+    sc = scenario
+    sigma = max(sc.sensor.noise_sigma, 1e-6 * sc.victim.detection_radius)
+    if kinematics == "unicycle":
+        return UnicycleUKF(
+            sc.timing.sensor_period, sigma, sc.learning.tracker_accel**2,
+            sc.learning.tracker_yaw_accel**2,
+        )
+    return ConstantVelocityKF(sc.timing.sensor_period, sigma, sc.learning.tracker_accel**2)
+
+
+def track_view(kinematics: str, x: NDArray, P: NDArray) -> tuple[NDArray, float, float, float]:
+    """(position (2,), heading rad, speed, heading std rad) from a tracker state."""
+    if kinematics == "unicycle":
+        return x[:2], float(x[2]), float(x[3]), float(np.sqrt(max(P[2, 2], 0.0)))
+    vx, vy = float(x[2]), float(x[3])
+    speed2 = max(vx * vx + vy * vy, 1e-18)
+    jac = np.array([-vy, vx]) / speed2
+    var = float(jac @ P[2:4, 2:4] @ jac)
+    return x[:2], float(np.arctan2(vy, vx)), float(np.sqrt(speed2)), float(np.sqrt(max(var, 0)))
+
+
+@dataclass
+class Probe:
+    """One approach or sweep: ``reference`` rows hold the steady samples before it, the probe
+    runs from row ``first``; ``onset`` is the row of the detected reaction."""
+
+    kind: str  # "approach", "sweep_high", "sweep_low"
+    reference: int  # first row of the N_REF steady reference samples
+    first: int
+    onset: float | None = None  # row (fractional) where the reaction starts
+    value: float | None = None  # distance (approach) or bearing (sweeps) at the onset
+
+
+@dataclass
+class ExcitationLog:
+    """What the attacker did, indexed by sensor sample (rows of ``Trajectory.observation``)."""
+
+    probes: list[Probe] = field(default_factory=list)
+    tracks: list[tuple[int, int]] = field(default_factory=list)  # [first, last) rows
+    samples: list[int] = field(default_factory=list)  # placements: Q_in at row i, Q_out i->i+1
+
+
+class ExcitationPlanner:
+    """Algorithm 1's attacker; ``done`` turns True after ``n_samples`` placements.
+
+    ``on_sample`` (optional) is called with the number of placements so far (progress bars).
+    """
+
+    name = "excitation"
+
+    def __init__(self, kinematics: str, n_samples: int, seed: int = 0, on_sample=None) -> None:
+        self.kinematics, self.n_samples = kinematics, n_samples
+        self.rng = np.random.default_rng(seed)
+        self.on_sample = on_sample
+
+    # ---- protocol ------------------------------------------------------------------------
+    def reset(self, scenario: Scenario, knowledge: Knowledge) -> None:
+        self.sc = scenario
+        self.dt = scenario.timing.control_period
+        self.mu, self.eta = scenario.attacker.max_speed, scenario.attacker.safety_distance
+        self.R = scenario.learning.remote_distance
+        self.sigma = max(scenario.sensor.noise_sigma, 1e-6 * self.R)
+        self.tracker = make_tracker(self.kinematics, scenario)
+        self.log = ExcitationLog()
+        self.z: list[NDArray] = []  # every measurement, by row
+        self.p_a: list[NDArray] = []  # attacker position at each row
+        self.trial_start, self.trial, self.done = 0, 0, False
+        self.stages = ["approach", "sweep_high", "sweep_low", "collect"]
+        self.D_hat: float | None = None
+        self.alpha_hat: list[float | None] = [None, None]  # low, high (rad)
+        self.view = None  # (position, heading, speed, heading std) at the last sample
+        self.last_sample_step = 0
+        self._enter("warmup")
+
+    def step(self, obs: Observation) -> NDArray[np.float64]:
+        if obs.measurement is not None:
+            self._on_sample(obs)
+        if self.view is None or self.mode == "warmup":
+            return np.zeros(2)
+        return self._command(obs)
+
+    @property
+    def row(self) -> int:
+        return len(self.z) - 1
+
+    # ---- sensor-rate logic ---------------------------------------------------------------
+    def _on_sample(self, obs: Observation) -> None:
+        self.z.append(np.asarray(obs.measurement, dtype=float))
+        self.p_a.append(obs.attacker_position.copy())
+        self.last_sample_step = obs.step
+        if obs.trial != self.trial:  # the victim was put back at its start: a new trial
+            self.trial, self.trial_start = obs.trial, self.row
+            self.tracker.reset()
+            self.view = None
+            if self.mode == "probe":
+                self.log.probes.pop()
+            self._enter("warmup")
+        self.tracker.predict()
+        self.tracker.update(obs.measurement)
+        if not self.tracker.initialized:
+            return
+        self.view = track_view(self.kinematics, self.tracker.x, self.tracker.P)
+        getattr(self, f"_sample_{self.mode}")(obs)
+
+    def _enter(self, mode: str, **state) -> None:
+        self.mode, self.state = mode, state
+
+    def _steady(self, n: int = 2 * N_REF) -> bool:
+        """The victim drove straight over the last ``n`` samples of this trial."""
+        if self.row - self.trial_start + 1 < n:
+            return False
+        try:
+            onset = detect_reaction_onset(np.array(self.z[-n:]), self.sigma, n_ref=N_REF)
+        except ValueError:  # not moving: no heading to speak of
+            return False
+        return onset is None
+
+    def _sample_warmup(self, obs: Observation) -> None:
+        if self._steady():
+            self._next_stage()
+
+    def _next_stage(self) -> None:
+        stage = self.stages[0]
+        if stage == "approach":
+            self._enter("remote")
+        elif stage in ("sweep_high", "sweep_low"):
+            sign = 1.0 if stage == "sweep_high" else -1.0
+            self._enter("place", bearing=sign * SWEEP_START, distance=0.9 * self.D_hat)
+        else:
+            self._enter("collect", target=self._random_posture(), count=0)
+
+    def _sample_remote(self, obs: Observation) -> None:
+        if self._near(obs.attacker_position, self.R, 0.0) and self._steady():
+            self._start_probe("approach", distance=self.R, bearing=0.0)
+
+    def _sample_place(self, obs: Observation) -> None:
+        d, b = self.state["distance"], self.state["bearing"]
+        if self._near(obs.attacker_position, d, b) and self._steady():
+            self._start_probe(self.stages[0], distance=d, bearing=b)
+
+    def _start_probe(self, kind: str, distance: float, bearing: float) -> None:
+        self.log.probes.append(Probe(kind, self.row + 1 - N_REF, self.row + 1))
+        self._enter("probe", distance=distance, bearing=bearing)
+
+    def _sample_probe(self, obs: Observation) -> None:
+        s, probe = self.state, self.log.probes[-1]
+        if self.row >= probe.first + 1:
+            onset = reaction_onset(
+                np.array(self.z[probe.reference:]), np.array(self.p_a[probe.reference:]),
+                self.sigma, n_ref=N_REF,
+            )
+            if onset is not None:
+                probe.onset, probe.value = self._date_onset(probe, onset.heading)
+                if probe.kind == "approach":
+                    self.D_hat = probe.value
+                else:
+                    self.alpha_hat[1 if probe.kind == "sweep_high" else 0] = probe.value
+                self.stages.pop(0)
+                self._enter("retreat", wait=TRACK_LENGTH)
+                return
+        if probe.kind == "approach":
+            s["distance"] -= self.sc.learning.approach_step
+            give_up = s["distance"] < 1.5 * self.eta
+        else:
+            sign = 1.0 if probe.kind == "sweep_high" else -1.0
+            s["bearing"] -= sign * self.sc.learning.sweep_step
+            give_up = sign * s["bearing"] < 0
+        if give_up:  # no reaction: start the stage over
+            self.log.probes.pop()
+            self._enter("retreat", wait=2 * N_REF)
+
+    def _date_onset(self, probe: Probe, heading: float) -> tuple[float, float]:
+        """Onset row (fractional, change-point fit) and the distance or bearing there."""
+        z = np.array(self.z[probe.reference:])
+        t0 = onset_changepoint(z, n_ref=N_REF)
+        i, frac = int(t0), t0 - int(t0)
+        rel = (1 - frac) * (self.p_a[probe.reference + i] - z[i]) + frac * (
+            self.p_a[probe.reference + i + 1] - z[i + 1]
+        )
+        if probe.kind == "approach":
+            return probe.reference + t0, float(np.hypot(*rel))
+        return probe.reference + t0, float(wrap_angle(np.arctan2(rel[1], rel[0]) - heading))
+
+    def _sample_retreat(self, obs: Observation) -> None:
+        """Stay out of reach until the victim drives straight; keep that as a goal track."""
+        n = self.state["wait"]
+        recent = np.array(self.p_a[-n:]) - np.array(self.z[-n:])
+        if np.hypot(*recent.T).min() > self._keep_out() and self._steady(n):
+            if n >= TRACK_LENGTH:
+                self.log.tracks.append((self.row + 1 - n, self.row + 1))
+            self._next_stage()
+
+    def _sample_collect(self, obs: Observation) -> None:
+        s = self.state
+        if s.get("holding"):
+            s["holding"] = False
+            if len(self.log.samples) >= self.n_samples:
+                self.done = True
+            elif s["count"] % BURST == 0:
+                self._enter("retreat", wait=TRACK_LENGTH)
+            else:
+                s["target"] = self._random_posture()
+            return
+        s["waited"] = s.get("waited", 0) + 1
+        if s["waited"] > PLACEMENT_PATIENCE:  # the victim ran off: try another posture
+            s["target"], s["waited"] = self._random_posture(), 0
+        elif self._near(obs.attacker_position, *s["target"], tolerance=0.1 * self.D_hat):
+            s["waited"] = 0
+            self.log.samples.append(self.row)
+            s["count"] += 1
+            s["holding"] = True
+            if self.on_sample is not None:
+                self.on_sample(len(self.log.samples))
+
+    # ---- geometry of where to go ---------------------------------------------------------
+    def _keep_out(self) -> float:
+        """Radius the attacker keeps from the victim while it must not be perceived."""
+        return self.R if self.D_hat is None else max(1.2 * self.D_hat, 0.8 * self.R)
+
+    def _random_posture(self) -> tuple[float, float]:
+        lo, hi = self.alpha_hat
+        margin = 0.05 * (hi - lo)
+        d = self.rng.uniform(max(1.5 * self.eta, 0.25 * self.D_hat), 0.95 * self.D_hat)
+        return float(d), float(self.rng.uniform(lo + margin, hi - margin))
+
+    def _victim_now(self, step: int) -> tuple[NDArray, float]:
+        position, heading, speed, _ = self.view
+        ahead = (step - self.last_sample_step + 1) * self.dt * speed
+        return position + ahead * np.array([np.cos(heading), np.sin(heading)]), heading
+
+    def _relative_point(self, step: int, distance: float, bearing: float) -> NDArray:
+        p_v, heading = self._victim_now(step)
+        return p_v + distance * np.array([np.cos(heading + bearing), np.sin(heading + bearing)])
+
+    def _near(self, p_a: NDArray, distance: float, bearing: float, tolerance=None) -> bool:
+        target = self._relative_point(self.last_sample_step, distance, bearing)
+        tolerance = max(0.05 * distance, 0.02 * self.R) if tolerance is None else tolerance
+        return float(np.hypot(*(p_a - target))) <= tolerance
+
+    def _command(self, obs: Observation) -> NDArray[np.float64]:
+        p_a, k = obs.attacker_position, obs.step
+        p_v, heading = self._victim_now(k)
+        keep_out = None
+        if self.mode in ("remote", "warmup"):
+            target, keep_out = self._relative_point(k, self.R, 0.0), 0.95 * self.R
+        elif self.mode == "place":
+            d, b = self.state["distance"], self.state["bearing"]
+            outer = self._relative_point(k, 1.05 * self._keep_out(), b)
+            if np.hypot(*(p_a - outer)) < 0.05 * self._keep_out():
+                self.state["inbound"] = True
+            if self.state.get("inbound"):  # radially in along the sweep's start bearing
+                target = self._relative_point(k, d, b)
+            else:
+                target, keep_out = outer, 0.95 * self._keep_out()
+        elif self.mode == "probe":
+            target = self._relative_point(k, self.state["distance"], self.state["bearing"])
+        elif self.mode == "retreat":
+            side = np.sign(wrap_angle(np.arctan2(*(p_a - p_v)[::-1]) - heading)) or 1.0
+            target = self._relative_point(k, 1.1 * self._keep_out(), side * 0.75 * np.pi)
+            keep_out = self._keep_out()
+        else:  # collect
+            if self.state.get("holding"):
+                return np.zeros(2)
+            target, keep_out = self._relative_point(k, *self.state["target"]), 1.2 * self.eta
+        return self._steer(p_a, target, p_v, keep_out)
+
+    def _steer(self, p_a, target, centre, keep_out) -> NDArray[np.float64]:
+        """Velocity towards ``target``, going round the disc ``keep_out`` about ``centre``."""
+        to_target = target - p_a
+        dist = float(np.hypot(*to_target))
+        if keep_out is not None:
+            off = p_a - centre
+            r = float(np.hypot(*off))
+            if r < keep_out:  # inside: leave radially
+                return self.mu * off / max(r, 1e-12)
+            t = np.clip(-(off @ to_target) / max(dist**2, 1e-18), 0.0, 1.0)
+            if np.hypot(*(off + t * to_target)) < keep_out and dist > 0:  # segment cuts the disc
+                beta = np.arcsin(min(1.0, keep_out / r))
+                base = np.arctan2(-off[1], -off[0])
+                goal_dir = np.arctan2(to_target[1], to_target[0])
+                best = min((base + beta, base - beta), key=lambda a: abs(wrap_angle(a - goal_dir)))
+                return self.mu * np.array([np.cos(best), np.sin(best)])
+        speed = min(self.mu, dist / self.dt)
+        return speed * to_target / dist if dist > 0 else np.zeros(2)

@@ -1,0 +1,73 @@
+"""The learning data of eq. (24) and the smooth feature map the model is fitted on.
+
+``Q_in = [theta', v1, v2, a, d_va, phi_r]``: heading deviation from the goal direction (rad),
+velocity state (``v, omega`` for a unicycle, ``v_x, v_y`` for a holonomic robot), acceleration of
+the speed (length/s^2), victim-attacker distance (length) and bearing of the attacker relative to
+the victim's heading (rad). ``Q_out = [delta_s, delta_theta]``: distance travelled over the next
+sensor period T~ (length) and the direction of that displacement relative to the current heading
+(rad) — eq. (11) taken relative to the heading, so that ``delta_theta = 0`` when the victim drives
+straight on and its sign is the side it turns to.
+
+The victim's next state follows from Q_out: it moves ``delta_s`` along ``theta + delta_theta``
+and its heading turns by ``HEADING_GAIN * delta_theta``: 2 for a unicycle (a circular arc turns
+twice its chord's angle) and 1 for a holonomic robot (whose heading is its motion direction).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpcattack.geometry import wrap_angle
+
+Q_IN = ("theta_dev", "v1", "v2", "accel", "distance", "bearing")
+Q_OUT = ("delta_s", "delta_theta")
+FEATURES = ("sin_theta_dev", "cos_theta_dev", "v1", "v2", "accel", "distance",
+            "sin_bearing", "cos_bearing")
+HEADING_GAIN = {"unicycle": 2.0, "holonomic": 1.0}
+
+
+def feature_map(q_in: ArrayLike) -> NDArray[np.float64]:
+    """Q_in (n, 6) -> features (n, 8): both angles through (sin, cos), so no branch cut."""
+    q = np.atleast_2d(np.asarray(q_in, dtype=float))
+    return np.column_stack([
+        np.sin(q[:, 0]), np.cos(q[:, 0]), q[:, 1], q[:, 2], q[:, 3], q[:, 4],
+        np.sin(q[:, 5]), np.cos(q[:, 5]),
+    ])
+
+
+def q_in(
+    position: ArrayLike, heading: ArrayLike, velocity: ArrayLike, accel: ArrayLike,
+    attacker: ArrayLike, goal: ArrayLike,
+) -> NDArray[np.float64]:
+    """Build Q_in (n, 6) from victim positions (n, 2), headings (n,), velocity states (n, 2),
+    accelerations (n,), attacker positions (n, 2) and the (estimated) goal (2,)."""
+    p = np.atleast_2d(np.asarray(position, dtype=float))
+    th = np.atleast_1d(np.asarray(heading, dtype=float))
+    to_goal = np.asarray(goal, dtype=float) - p
+    rel = np.atleast_2d(np.asarray(attacker, dtype=float)) - p
+    vel = np.atleast_2d(np.asarray(velocity, dtype=float))
+    return np.column_stack([
+        wrap_angle(th - np.arctan2(to_goal[:, 1], to_goal[:, 0])),
+        vel[:, 0], vel[:, 1], np.atleast_1d(accel),
+        np.hypot(rel[:, 0], rel[:, 1]),
+        wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - th),
+    ])
+
+
+def q_out(position: ArrayLike, heading: ArrayLike) -> NDArray[np.float64]:
+    """Q_out (n-1, 2) between consecutive sensor instants of positions (n, 2), headings (n,)."""
+    p = np.asarray(position, dtype=float)
+    th = np.asarray(heading, dtype=float)
+    d = np.diff(p, axis=0)
+    return np.column_stack([
+        np.hypot(d[:, 0], d[:, 1]), wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - th[:-1]),
+    ])
+
+
+def displacement(heading: ArrayLike, q_out_: ArrayLike) -> NDArray[np.float64]:
+    """Displacement vectors (n, 2) over one sensor period implied by Q_out (n, 2)."""
+    th = np.atleast_1d(np.asarray(heading, dtype=float))
+    q = np.atleast_2d(np.asarray(q_out_, dtype=float))
+    direction = th + q[:, 1]
+    return q[:, :1] * np.column_stack([np.cos(direction), np.sin(direction)])

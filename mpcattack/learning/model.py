@@ -1,0 +1,206 @@
+"""``AvoidanceModel``: the learned avoidance map f^ (eq. 26), scikit-learn style.
+
+Features (``features.feature_map``) are standardised, each Q_out component is standardised and
+fitted by its own RBF ``SVR`` with C, epsilon and gamma chosen by seeded K-fold cross-validation.
+After fitting, the model *is* its RBF expansions with the scalers folded in
+(``y = sum_i a_i exp(-||w * (x - c_i)||^2) + b``), which is exactly ``SVR.predict``; ``predict``
+evaluates that expansion, so a saved and reloaded model predicts bit-identically. Files are npz
+arrays plus JSON metadata with a format version and a SHA-256 checksum — never pickle.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from sklearn.cluster import KMeans
+from sklearn.model_selection import GridSearchCV, KFold
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import SVR
+
+from mpcattack.errors import InputError
+from mpcattack.learning.features import FEATURES, Q_OUT, feature_map
+
+FORMAT_VERSION = 1
+DEFAULT_GRID = {
+    "C": [0.3, 1.0, 3.0, 10.0, 30.0],
+    "epsilon": [0.02, 0.05, 0.1, 0.2],
+    "gamma": [0.03, 0.1, 0.3, 1.0],
+}
+
+
+@dataclass(frozen=True)
+class RBFExpansion:
+    """One output: ``y = bias + sum_i coef_i exp(-sum_f scale_f (x_f - centres_if)^2)`` on raw
+    features ``x`` (the scaler and gamma are folded into ``centres`` and ``scale``)."""
+
+    centres: NDArray[np.float64]  # (m, n_features), raw feature space
+    coef: NDArray[np.float64]  # (m,)
+    scale: NDArray[np.float64]  # (n_features,) = gamma / feature_std^2
+    bias: float
+
+    def __call__(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        d2 = (((x[:, None, :] - self.centres[None, :, :]) ** 2) * self.scale).sum(axis=2)
+        return np.exp(-d2) @ self.coef + self.bias
+
+
+@dataclass
+class AvoidanceModel:
+    """f^: Q_in (n, 6) -> Q_out (n, 2). Carries what the attacker learned alongside it."""
+
+    param_grid: dict[str, list[float]] = field(default_factory=lambda: dict(DEFAULT_GRID))
+    cv: int = 5
+    random_state: int = 0
+    kinematics: str = "unicycle"
+    detection_radius: float | None = None  # D^
+    detection_angle: tuple[float, float] | None = None  # alpha^ (rad)
+    goal: tuple[float, float] | None = None  # p^_g
+    sensor_period: float | None = None  # T~, s
+    info: dict[str, Any] = field(default_factory=dict)  # how it was learned
+    expansions_: list[RBFExpansion] = field(default_factory=list)
+    hyperparameters_: list[dict[str, float]] = field(default_factory=list)
+
+    def fit(self, q_in: ArrayLike, q_out: ArrayLike) -> AvoidanceModel:
+        """Fit one SVR per Q_out column; q_in (n, 6), q_out (n, 2)."""
+        x = feature_map(q_in)
+        y = np.asarray(q_out, dtype=float)
+        if len(x) != len(y) or y.ndim != 2 or y.shape[1] != len(Q_OUT):
+            raise ValueError(f"q_out: expected shape ({len(x)}, {len(Q_OUT)}), got {y.shape}")
+        if len(x) < 2 * self.cv:
+            raise ValueError(f"q_in: need at least {2 * self.cv} samples, got {len(x)}")
+        xs = StandardScaler().fit(x)
+        xz = xs.transform(x)
+        folds = KFold(self.cv, shuffle=True, random_state=self.random_state)
+        self.expansions_, self.hyperparameters_ = [], []
+        self.svrs_ = []
+        for j in range(y.shape[1]):
+            ys = StandardScaler().fit(y[:, j : j + 1])
+            yz = ys.transform(y[:, j : j + 1]).ravel()
+            search = GridSearchCV(
+                SVR(kernel="rbf"), self.param_grid, cv=folds, scoring="neg_mean_squared_error"
+            ).fit(xz, yz)
+            svr = search.best_estimator_
+            self.svrs_.append((xs, ys, svr))
+            self.hyperparameters_.append({k: float(v) for k, v in search.best_params_.items()})
+            gamma = float(svr.gamma)
+            self.expansions_.append(RBFExpansion(
+                centres=xs.mean_ + xs.scale_ * svr.support_vectors_,
+                coef=ys.scale_[0] * svr.dual_coef_.ravel(),
+                scale=gamma / xs.scale_**2,
+                bias=float(ys.mean_[0] + ys.scale_[0] * svr.intercept_[0]),
+            ))
+        return self
+
+    def predict(self, q_in: ArrayLike) -> NDArray[np.float64]:
+        """Q_out (n, 2) for Q_in (n, 6)."""
+        if not self.expansions_:
+            raise RuntimeError("AvoidanceModel is not fitted")
+        x = feature_map(q_in)
+        return np.column_stack([e(x) for e in self.expansions_])
+
+    @property
+    def n_support_vectors(self) -> list[int]:
+        return [len(e.coef) for e in self.expansions_]
+
+    def compress(self, n_centres: int, random_state: int = 0) -> AvoidanceModel:
+        """A copy whose expansions use ``n_centres`` k-means centres of the support vectors,
+        with weights refit by least squares to the full model on its own centres and SVs."""
+        out = AvoidanceModel(**{k: getattr(self, k) for k in (
+            "param_grid", "cv", "random_state", "kinematics", "detection_radius",
+            "detection_angle", "goal", "sensor_period")}, info=dict(self.info))
+        for e in self.expansions_:
+            w = np.sqrt(e.scale)
+            k = min(n_centres, len(e.coef))
+            km = KMeans(k, n_init=4, random_state=random_state).fit(e.centres * w)
+            centres = km.cluster_centers_ / w
+            fit_points = np.vstack([e.centres, centres])
+            target = e(fit_points) - e.bias
+            phi = np.exp(-(((fit_points[:, None] - centres[None]) ** 2) * e.scale).sum(axis=2))
+            design = np.column_stack([phi, np.ones(len(phi))])
+            ridge = 1e-8 * np.eye(design.shape[1])
+            sol = np.linalg.solve(design.T @ design + ridge, design.T @ target)
+            out.expansions_.append(RBFExpansion(centres, sol[:-1], e.scale, e.bias + sol[-1]))
+        out.hyperparameters_ = list(self.hyperparameters_)
+        out.info["compressed_from"] = self.n_support_vectors
+        return out
+
+    # ---- files -----------------------------------------------------------------------------
+    def _arrays(self) -> dict[str, NDArray[np.float64]]:
+        arrays = {}
+        for j, e in enumerate(self.expansions_):
+            arrays[f"centres_{j}"] = e.centres
+            arrays[f"coef_{j}"] = e.coef
+            arrays[f"scale_{j}"] = e.scale
+            arrays[f"bias_{j}"] = np.array([e.bias])
+        return arrays
+
+    def _metadata(self) -> dict[str, Any]:
+        return {
+            "format": "mpcattack.AvoidanceModel", "format_version": FORMAT_VERSION,
+            "features": list(FEATURES), "outputs": list(Q_OUT),
+            "kinematics": self.kinematics, "detection_radius": self.detection_radius,
+            "detection_angle": None if self.detection_angle is None else list(self.detection_angle),
+            "goal": None if self.goal is None else list(self.goal),
+            "sensor_period": self.sensor_period, "hyperparameters": self.hyperparameters_,
+            "cv": self.cv, "random_state": self.random_state, "info": self.info,
+        }
+
+    @staticmethod
+    def _checksum(arrays: dict[str, NDArray], metadata: dict[str, Any]) -> str:
+        h = hashlib.sha256(json.dumps(metadata, sort_keys=True).encode())
+        for name in sorted(arrays):
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(arrays[name], dtype="<f8").tobytes())
+        return h.hexdigest()
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (npz): arrays, JSON metadata and its checksum."""
+        if not self.expansions_:
+            raise RuntimeError("AvoidanceModel is not fitted")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays, meta = self._arrays(), self._metadata()
+        meta_text = json.dumps({**meta, "sha256": self._checksum(arrays, meta)}, sort_keys=True)
+        with path.open("wb") as fh:
+            np.savez(fh, **arrays, metadata=np.array(meta_text))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> AvoidanceModel:
+        """Read a model file; a tampered, foreign or wrong-version file raises InputError."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files if k != "metadata"}
+                meta = json.loads(str(data["metadata"]))
+        except (OSError, ValueError, KeyError) as exc:
+            raise InputError(f"model: cannot read {path} as a model file ({exc})") from None
+        if meta.get("format") != "mpcattack.AvoidanceModel":
+            raise InputError(f"model: {path} is not an mpcattack model file")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise InputError(
+                f"model: {path} has format_version {meta.get('format_version')!r}, "
+                f"this mpcattack reads version {FORMAT_VERSION}"
+            )
+        stored = meta.pop("sha256", None)
+        if stored != cls._checksum(arrays, meta):
+            raise InputError(f"model: {path} fails its checksum (altered or corrupt)")
+        model = cls(
+            cv=meta["cv"], random_state=meta["random_state"], kinematics=meta["kinematics"],
+            detection_radius=meta["detection_radius"],
+            detection_angle=None if meta["detection_angle"] is None
+            else tuple(meta["detection_angle"]),
+            goal=None if meta["goal"] is None else tuple(meta["goal"]),
+            sensor_period=meta["sensor_period"], info=meta["info"],
+        )
+        model.hyperparameters_ = meta["hyperparameters"]
+        model.expansions_ = [
+            RBFExpansion(arrays[f"centres_{j}"], arrays[f"coef_{j}"], arrays[f"scale_{j}"],
+                         float(arrays[f"bias_{j}"][0]))
+            for j in range(len(meta["outputs"]))
+        ]
+        return model

@@ -1,0 +1,100 @@
+"""f^ as a CasADi expression: the victim's next state through the learned model.
+
+``to_casadi(model)`` builds, from an :class:`AvoidanceModel`:
+
+* ``q_out(pose, vel, p_a)``: the RBF expansion on the smooth feature map (angles through sin/cos
+  of unit vectors, no atan2), equal to ``model.predict``;
+* ``gate(pose, p_a)``: smooth membership of p_a in the learned detection sector, the product of
+  three sigmoids of signed distances (to the circle of radius D^ and to the two boundary rays);
+* ``step(pose, vel, p_a) -> (next_pose, next_vel)``: one sensor period ahead. Inside the sector
+  the learned Q_out drives the victim (it moves ``delta_s`` along ``theta + delta_theta`` and turns
+  by ``HEADING_GAIN * delta_theta``); outside, it blends into plain go-to-goal motion toward p^_g
+  at the current speed.
+
+``pose = [x, y, theta]``, ``vel = [v1, v2, a]`` (``v, omega`` or ``v_x, v_y``, then the speed's
+acceleration), ``p_a = [x, y]``; lengths in the scenario unit, angles in rad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from mpcattack.learning.features import HEADING_GAIN
+from mpcattack.learning.model import AvoidanceModel, RBFExpansion
+
+
+@dataclass(frozen=True)
+class Surrogate:
+    step: ca.Function
+    q_out: ca.Function
+    gate: ca.Function
+    n_centres: int  # kernel centres over all outputs
+
+
+def _expansion(e: RBFExpansion, x: ca.SX) -> ca.SX:
+    scaled = e.centres * e.scale  # (m, f)
+    d2 = ca.dot(ca.DM(e.scale), x**2) - 2 * ca.mtimes(ca.DM(scaled), x) + ca.DM(
+        (e.centres**2 * e.scale).sum(axis=1)
+    )
+    return ca.dot(ca.DM(e.coef), ca.exp(-d2)) + e.bias
+
+
+def _features(pose, vel, p_a, goal):
+    h = ca.vertcat(ca.cos(pose[2]), ca.sin(pose[2]))
+    g = goal - pose[:2]
+    g = g / ca.sqrt(ca.dot(g, g) + 1e-12)
+    r = p_a - pose[:2]
+    dist = ca.sqrt(ca.dot(r, r) + 1e-12)
+    rhat = r / dist
+    sin_dev, cos_dev = h[1] * g[0] - h[0] * g[1], ca.dot(h, g)
+    sin_brg, cos_brg = rhat[1] * h[0] - rhat[0] * h[1], ca.dot(rhat, h)
+    x = ca.vertcat(sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg)
+    return x, h, g, r, dist
+
+
+def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
+    """CasADi functions of the learned model; ``sharpness`` = D^ / (sigmoid width)."""
+    if model.detection_radius is None or model.detection_angle is None or model.goal is None:
+        raise ValueError("model: needs detection_radius, detection_angle and goal to gate")
+    lo, hi = model.detection_angle
+    if hi - lo > np.pi:
+        raise ValueError("model.detection_angle: sector wider than 180 deg cannot be gated")
+    D, T = float(model.detection_radius), float(model.sensor_period)
+    goal = ca.DM(model.goal)
+    pose, vel, p_a = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("p_a", 2)
+    x, h, g, r, dist = _features(pose, vel, p_a, goal)
+    q = ca.vertcat(*[_expansion(e, x) for e in model.expansions_])
+
+    k = sharpness / D
+    ray_hi = ca.vertcat(ca.cos(pose[2] + hi), ca.sin(pose[2] + hi))
+    ray_lo = ca.vertcat(ca.cos(pose[2] + lo), ca.sin(pose[2] + lo))
+    inside_hi = ray_hi[0] * r[1] - ray_hi[1] * r[0]  # > 0 right of the upper ray
+    inside_lo = ray_lo[0] * r[1] - ray_lo[1] * r[0]  # > 0 left of the lower ray
+    gate = (
+        1 / (1 + ca.exp(-k * (D - dist)))
+        * 1 / (1 + ca.exp(k * inside_hi))
+        * 1 / (1 + ca.exp(-k * inside_lo))
+    )
+
+    holonomic = model.kinematics == "holonomic"
+    speed = ca.sqrt(vel[0] ** 2 + vel[1] ** 2 + 1e-12) if holonomic else vel[0]
+    free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
+    ds = gate * q[0] + (1 - gate) * speed * T
+    direction = pose[2] + gate * q[1] + (1 - gate) * free_turn
+    turn = gate * HEADING_GAIN[model.kinematics] * q[1] + (1 - gate) * free_turn
+    unit = ca.vertcat(ca.cos(direction), ca.sin(direction))
+    next_pose = ca.vertcat(pose[:2] + ds * unit, pose[2] + turn)
+    if holonomic:
+        next_vel = ca.vertcat(ds / T * unit, (ds / T - speed) / T)
+    else:
+        next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)
+    args, names = [pose, vel, p_a], ["pose", "vel", "p_a"]
+    return Surrogate(
+        step=ca.Function("victim_step", args, [next_pose, next_vel], names, ["next_pose", "next_vel"]),
+        q_out=ca.Function("q_out", args, [q], names, ["q_out"]),
+        gate=ca.Function("gate", [pose, p_a], [gate], ["pose", "p_a"], ["gate"]),
+        n_centres=sum(len(e.coef) for e in model.expansions_),
+    )
