@@ -7,6 +7,7 @@ Theorem 1, and the detection-range inference of Algorithm 1 (lines 2-10). Angles
 lengths are the caller's unit. Depends on numpy, scipy, filterpy and control only.
 """
 
+from estimation.changepoint import onset_changepoint
 from estimation.detection import (
     HeadingTest,
     ReactionOnset,
@@ -36,6 +37,7 @@ __all__ = [
     "infer_detection_angles",
     "infer_detection_radius",
     "model_matrices",
+    "onset_changepoint",
     "reaction_onset",
     "steady_state_gain",
     "unicycle_step",

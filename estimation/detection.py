@@ -72,18 +72,19 @@ def heading_test(
         raise ValueError(
             f"positions: expected shape (n, 2) with n >= n_ref + 1 = {n_ref + 1}, got {p.shape}"
         )
-    # total least-squares line of the first m samples, for every m (running sums)
+    # total least-squares line of the first m samples, for every m (running sums, taken
+    # relative to the first sample so that large coordinates do not cancel)
     m = np.arange(1, n + 1, dtype=float)
-    mean = np.cumsum(p, axis=0) / m[:, None]
-    sxx = np.cumsum(p[:, 0] ** 2) - m * mean[:, 0] ** 2
-    syy = np.cumsum(p[:, 1] ** 2) - m * mean[:, 1] ** 2
-    sxy = np.cumsum(p[:, 0] * p[:, 1]) - m * mean[:, 0] * mean[:, 1]
+    travel = p - p[0]
+    mean = np.cumsum(travel, axis=0) / m[:, None]
+    sxx = np.cumsum(travel[:, 0] ** 2) - m * mean[:, 0] ** 2
+    syy = np.cumsum(travel[:, 1] ** 2) - m * mean[:, 1] ** 2
+    sxy = np.cumsum(travel[:, 0] * travel[:, 1]) - m * mean[:, 0] * mean[:, 1]
     half_trace = 0.5 * (sxx + syy)
     radius = np.hypot(0.5 * (sxx - syy), sxy)
     spread_along = half_trace + radius  # sum of squared along-track coordinates
     spread_across = np.clip(half_trace - radius, 0.0, None)  # sum of squared residuals
     axis = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    travel = p - p[0]
     forward = np.cos(axis) * travel[:, 0] + np.sin(axis) * travel[:, 1] >= 0.0
     reference = wrap(np.where(forward, axis, axis + np.pi))
     if sigma is None:

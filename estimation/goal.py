@@ -21,7 +21,8 @@ class TrackFit:
 
     ``centroid`` (2,), unit ``direction`` d (2,) pointing along the motion, unit ``normal`` n (2,)
     (d rotated by +90 deg), ``coefficients`` (order + 1,) highest power first, ``sigma`` the
-    residual std across the track (length units), ``n_points`` the number of points.
+    residual std across the track (length units), ``n_points`` the number of points,
+    ``gram_inverse`` the inverse of ``X^T X`` for the fit's design matrix X (for the leverage).
     """
 
     centroid: NDArray[np.float64]
@@ -30,7 +31,7 @@ class TrackFit:
     coefficients: NDArray[np.float64]
     sigma: float
     n_points: int
-    _gram_inv: NDArray[np.float64]
+    gram_inverse: NDArray[np.float64]
 
     def offset(self, p: NDArray[np.float64]) -> float:
         """Signed distance (along ``normal``) of point ``p`` (2,) from the fitted curve."""
@@ -41,7 +42,7 @@ class TrackFit:
         """Std of :meth:`offset` at ``p`` due to the fit (regression prediction std)."""
         t = float((p - self.centroid) @ self.direction)
         basis = t ** np.arange(len(self.coefficients) - 1, -1, -1)
-        return self.sigma * float(np.sqrt(basis @ self._gram_inv @ basis))
+        return self.sigma * float(np.sqrt(basis @ self.gram_inverse @ basis))
 
 
 @dataclass(frozen=True)
@@ -207,5 +208,5 @@ def _fit_track(points: NDArray[np.float64], order: int, robust: bool, name: str)
         coefficients=np.asarray(coef, dtype=float),
         sigma=sigma,
         n_points=n,
-        _gram_inv=np.linalg.inv(X.T @ X),
+        gram_inverse=np.linalg.inv(X.T @ X),
     )

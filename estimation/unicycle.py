@@ -28,7 +28,7 @@ def _wrap1(angle: float) -> float:
 def unicycle_step(state: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
     """Exact unicycle motion of ``[x, y, theta, v, omega]`` over ``dt`` at constant v, omega
     (an arc; a straight line if omega = 0); the heading is wrapped to (-pi, pi]."""
-    x, y, theta, v, omega = (float(c) for c in state)
+    x, y, theta, v, omega = np.asarray(state, dtype=float).tolist()
     half = 0.5 * omega * dt
     chord = v * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6.0)
     return np.array(
@@ -184,9 +184,10 @@ class UnicycleUKF(Tracker):
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         gaps = (int(lags[0] - lags[1]), int(lags[1]))
         x = _three_point_state(zs, gaps, self._dt)
-        # central-difference Jacobian of the map (6 measurement numbers -> 5 states)
-        flat = zs.reshape(-1)
-        step = 1e-6 * max(1.0, float(np.abs(flat).max()))
+        # central-difference Jacobian of the map (6 measurement numbers -> 5 states), in
+        # coordinates relative to the newest point and with a step relative to the chords
+        flat = (zs - zs[2]).reshape(-1)
+        step = 1e-6 * max(float(np.abs(flat).max()), 1e-300)
         J = np.empty((5, 6))
         for i in range(6):
             e = np.zeros(6)

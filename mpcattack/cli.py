@@ -1,4 +1,4 @@
-"""``mpcattack`` command line: scenarios, simulate (and, as they land, learn and attack).
+"""``mpcattack`` command line: scenarios, simulate, learn (and, as it lands, attack).
 
 Bad input prints one line ``mpcattack: error: <field>: <problem>`` to stderr and exits 2.
 """
@@ -69,6 +69,50 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     return result
 
 
+def _positive_int(flag: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= 10 (got {text!r})") from None
+        if value < 10:
+            raise argparse.ArgumentTypeError(f"must be an integer >= 10 (got {value})")
+        return value
+
+    parse.__name__ = flag
+    return parse
+
+
+def _sigma(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (got {text!r})") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (got {text})")
+    return value
+
+
+def cmd_learn(args: argparse.Namespace) -> dict:
+    from mpcattack.learning.runner import learn
+    from mpcattack.plotting import plot_run
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+
+    scenario = load_scenario(args.scenario)
+    spec = args.victim or scenario.victim.kind
+    result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
+                   seed=args.seed, progress=not args.json)
+    out = Path(args.out)
+    model_path = result.model.save(out)
+    oracle_path = result.oracle_model.save(out.with_name(out.stem + "-oracle.npz"))
+    result.trajectory.meta["victim"] = spec
+    figure = out.with_name(out.stem + "-excitation.png")
+    plot_run(result.trajectory, scenario, figure, title=f"{scenario.name}: Algorithm 1 vs {spec}")
+    return {"scenario": scenario.name, "victim": spec, "seed": args.seed, **result.metrics,
+            "model": str(model_path), "oracle_model": str(oracle_path), "figure": str(figure)}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mpcattack", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -84,6 +128,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder for trajectory.npz and run.png")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("learn", help="Algorithm 1: infer D, alpha, the goal and learn f^ (SVR)")
+    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--samples", type=_positive_int("--samples"),
+                   help="excitation samples k_max (default: the scenario's learning.n_samples)")
+    p.add_argument("--sigma", type=_sigma, help="sensor noise per axis (default: the scenario's)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed")
+    p.add_argument("--out", required=True, help="model file to write (.npz)")
+    p.add_argument("--json", action="store_true", help="print the learning metrics as JSON")
+    p.set_defaults(func=cmd_learn)
     return parser
 
 

@@ -53,10 +53,17 @@ def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
     }
 
 
-def mean_directional_accuracy(predicted_turn: ArrayLike, true_turn: ArrayLike) -> float:
-    """Share of samples whose predicted heading change has the sign of the true one."""
-    p, t = np.sign(np.asarray(predicted_turn)), np.sign(np.asarray(true_turn))
-    return float(np.mean(p == t))
+def mean_directional_accuracy(
+    predicted_turn: ArrayLike, true_turn: ArrayLike, tol: float = 1e-9
+) -> float:
+    """Share of samples whose predicted heading change has the sign of the true one, over the
+    samples where the victim turned at all (``|true| > tol`` rad: a victim that did not perceive
+    the attacker drives exactly straight, and 0 has no sign to agree with); NaN if none did."""
+    p, t = np.asarray(predicted_turn, dtype=float), np.asarray(true_turn, dtype=float)
+    turned = np.abs(t) > tol
+    if not turned.any():
+        return float("nan")
+    return float(np.mean(np.sign(p[turned]) == np.sign(t[turned])))
 
 
 def learning_metrics(

@@ -11,8 +11,8 @@
   by ``HEADING_GAIN * delta_theta``); outside, it blends into plain go-to-goal motion toward p^_g
   at the current speed.
 
-``pose = [x, y, theta]``, ``vel = [v1, v2, a]`` (``v, omega`` or ``v_x, v_y``, then the speed's
-acceleration), ``p_a = [x, y]``; lengths in the scenario unit, angles in rad.
+``pose = [x, y, theta]``, ``vel = [v, omega, a]`` (speed, turn rate, the speed's acceleration),
+``p_a = [x, y]``; lengths in the scenario unit, angles in rad.
 """
 
 from __future__ import annotations
@@ -79,18 +79,13 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
         * 1 / (1 + ca.exp(-k * inside_lo))
     )
 
-    holonomic = model.kinematics == "holonomic"
-    speed = ca.sqrt(vel[0] ** 2 + vel[1] ** 2 + 1e-12) if holonomic else vel[0]
     free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
-    ds = gate * q[0] + (1 - gate) * speed * T
+    ds = gate * q[0] + (1 - gate) * vel[0] * T
     direction = pose[2] + gate * q[1] + (1 - gate) * free_turn
     turn = gate * HEADING_GAIN[model.kinematics] * q[1] + (1 - gate) * free_turn
     unit = ca.vertcat(ca.cos(direction), ca.sin(direction))
     next_pose = ca.vertcat(pose[:2] + ds * unit, pose[2] + turn)
-    if holonomic:
-        next_vel = ca.vertcat(ds / T * unit, (ds / T - speed) / T)
-    else:
-        next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)
+    next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)
     args, names = [pose, vel, p_a], ["pose", "vel", "p_a"]
     return Surrogate(
         step=ca.Function("victim_step", args, [next_pose, next_vel], names, ["next_pose", "next_vel"]),

@@ -1,4 +1,4 @@
-"""A victim written outside the package, loaded by the tests as ``tests.plugin_victim:StraightVictim``.
+"""A victim written outside the package, loaded as ``tests.plugin_victim:StraightVictim``.
 
 Holonomic, ignores obstacles, drives at ``max_speed`` on the straight line from its start to its
 goal: the smallest thing that satisfies the victim protocol of :mod:`mpcattack.victims.base`.
@@ -22,14 +22,8 @@ class StraightVictim:
         return self.velocity.copy()
 
 
-class StillVictim:
-    """Never moves (control 0): lets a test pin the attacker's safety distance exactly."""
-
-    name = "still"
-    kinematics = "holonomic"
+class NotAVictim:
+    """Has no ``step`` and no ``kinematics``: ``make_victim`` must refuse it."""
 
     def reset(self, config, dt: float) -> None:
         pass
-
-    def step(self, state, obstacles):
-        return np.zeros(2)

@@ -82,7 +82,8 @@ def test_unicycle_vectorised_matches_scalar_calls():
     assert out.shape == (5, 4, 3)
     for i in range(5):
         for j in range(4):
-            np.testing.assert_array_equal(out[i, j], unicycle_step(poses[i, j], controls[i, j], 0.1))
+            expected = unicycle_step(poses[i, j], controls[i, j], 0.1)
+            np.testing.assert_array_equal(out[i, j], expected)
     # one pose, many controls broadcast to one pose per control
     fan = unicycle_step([1.0, 2.0, 0.5], controls[0], 0.1)
     assert fan.shape == (4, 3)
@@ -91,7 +92,8 @@ def test_unicycle_vectorised_matches_scalar_calls():
 
 def test_holonomic_step_is_p_plus_v_dt():
     p, v = np.array([1.5, -2.0]), np.array([0.25, 4.0])
-    np.testing.assert_array_equal(holonomic_step(p, v, 0.05), [1.5 + 0.25 * 0.05, -2.0 + 4.0 * 0.05])
+    expected = [1.5 + 0.25 * 0.05, -2.0 + 4.0 * 0.05]
+    np.testing.assert_array_equal(holonomic_step(p, v, 0.05), expected)
     np.testing.assert_array_equal(holonomic_step([3.0, 4.0], [0.0, 0.0], 0.1), [3.0, 4.0])
     rng = np.random.default_rng(5)
     ps, vs = rng.normal(size=(6, 3, 2)), rng.normal(size=(6, 3, 2))

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from estimation import estimate_goal
+from estimation import estimate_goal, finite_difference
+from mpcattack.geometry import wrap_angle
 from mpcattack.learning.excitation import ExcitationLog, make_tracker, track_view
 from mpcattack.learning.features import q_in, q_out
 from mpcattack.scenarios.model import Scenario
@@ -51,19 +52,38 @@ class Dataset:
     n_tracks: int
 
 
-def _accel(speed: NDArray, trial: NDArray, period: float) -> NDArray:
-    a = np.full_like(speed, np.nan)
-    same = trial[1:] == trial[:-1]
-    a[1:] = np.where(same, np.diff(speed) / period, np.nan)
-    return a
+def _rate(values: NDArray, trial: NDArray, period: float, angular: bool = False) -> NDArray:
+    """Backward difference per sensor period within each trial (NaN at a trial's start)."""
+    d = np.diff(values)
+    if angular:
+        d = wrap_angle(d)
+    rate = np.full_like(values, np.nan)
+    rate[1:] = np.where(trial[1:] == trial[:-1], d / period, np.nan)
+    return rate
+
+
+def _record(position, heading, speed, turn_rate, std, trial, period) -> VictimRecord:
+    """Velocity state ``[speed, turn rate]`` for both kinematics: frame-invariant, so the model
+    does not depend on where in the world the victim is (the paper's v_x, v_y would)."""
+    if turn_rate is None:
+        turn_rate = _rate(heading, trial, period, angular=True)
+    velocity = np.column_stack([speed, turn_rate])
+    return VictimRecord(position, heading, velocity, _rate(speed, trial, period), std, trial)
 
 
 def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
-    """RTS-smoothed victim states at every sensor sample, trial by trial."""
+    """RTS-smoothed victim states at every sensor sample, trial by trial.
+
+    A unicycle's heading, speed and turn rate are the UKF smoother's. A holonomic robot's motion
+    can change direction within one period, which a smoother spreads over both neighbours; its
+    state is therefore eq. (10) applied to the smoothed positions (heading = direction of the
+    last period's motion), the same definition its ground truth has.
+    """
     trial = traj.trial[traj.observation_step]
     m = len(trial)
+    period = scenario.timing.sensor_period
     position, heading = np.full((m, 2), np.nan), np.full(m, np.nan)
-    velocity, std = np.full((m, 2), np.nan), np.full(m, np.nan)
+    speed, omega, std = np.full(m, np.nan), np.full(m, np.nan), np.full(m, np.nan)
     for t in np.unique(trial):
         rows = np.flatnonzero(trial == t)
         if len(rows) < 4:
@@ -71,12 +91,16 @@ def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Vi
         states, covs = make_tracker(kinematics, scenario).smooth(traj.observation[rows])
         for r, x, P in zip(rows, states, covs, strict=True):
             if np.isfinite(x[0]):
-                p, h, _, s = track_view(kinematics, x, P)
-                position[r], heading[r], std[r] = p, h, s
-                velocity[r] = x[3:5] if kinematics == "unicycle" else x[2:4]
-    speed = velocity[:, 0] if kinematics == "unicycle" else np.hypot(*velocity.T)
-    accel = _accel(speed, trial, scenario.timing.sensor_period)
-    return VictimRecord(position, heading, velocity, accel, std, trial)
+                position[r], heading[r], speed[r], std[r] = track_view(kinematics, x, P)
+                if kinematics == "unicycle":
+                    omega[r] = x[4]
+        if kinematics == "holonomic":
+            ok = rows[np.isfinite(position[rows, 0])]
+            if len(ok) >= 3:
+                fd = finite_difference(position[ok], period)
+                heading[ok], speed[ok] = wrap_angle(fd.theta), fd.v
+    turn_rate = omega if kinematics == "unicycle" else None
+    return _record(position, heading, speed, turn_rate, std, trial, period)
 
 
 def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
@@ -85,10 +109,14 @@ def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Victim
     trial = traj.trial[steps]
     pose = traj.victim_pose[steps]
     control = np.vstack([np.zeros((1, 2)), traj.victim_control])[steps]  # applied before t_k
-    speed = control[:, 0] if kinematics == "unicycle" else np.hypot(*control.T)
-    return VictimRecord(pose[:, :2], pose[:, 2], control,
-                        _accel(speed, trial, scenario.timing.sensor_period),
-                        np.zeros(len(steps)), trial)
+    if kinematics == "unicycle":
+        heading, speed, turn_rate = pose[:, 2], control[:, 0], control[:, 1]
+    else:  # what an observer can know of a holonomic robot is its motion direction
+        heading = np.where(np.hypot(*control.T) > 0, np.arctan2(control[:, 1], control[:, 0]),
+                           pose[:, 2])
+        speed, turn_rate = np.hypot(*control.T), None
+    return _record(pose[:, :2], heading, speed, turn_rate, np.zeros(len(steps)), trial,
+                   scenario.timing.sensor_period)
 
 
 def build_dataset(

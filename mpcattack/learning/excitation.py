@@ -26,8 +26,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from estimation import ConstantVelocityKF, UnicycleUKF, detect_reaction_onset, reaction_onset
-from estimation.changepoint import onset_changepoint
+from estimation import (
+    ConstantVelocityKF,
+    UnicycleUKF,
+    detect_reaction_onset,
+    onset_changepoint,
+    reaction_onset,
+)
+
 from mpcattack.geometry import wrap_angle
 from mpcattack.planners.base import Knowledge, Observation
 from mpcattack.scenarios.model import Scenario
@@ -35,6 +41,7 @@ from mpcattack.scenarios.model import Scenario
 N_REF = 10  # steady samples that define the reference line before a probe
 TRACK_LENGTH = 30  # n_t, samples per goal-bound track (the paper's choice)
 BURST = 8  # placements between two retreats while collecting
+PLACEMENT_SHARE = 0.85  # placements use this share of the inferred half-angles
 PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
 SWEEP_START = np.radians(100.0)  # sweeps start just outside any sector of half-angle <= 90 deg
 
@@ -261,10 +268,11 @@ class ExcitationPlanner:
         return self.R if self.D_hat is None else max(1.2 * self.D_hat, 0.8 * self.R)
 
     def _random_posture(self) -> tuple[float, float]:
+        """A placement well inside the inferred sector: its edges are where the estimates are
+        least sure and the victim's reaction is weakest, and an attack works inside anyway."""
         lo, hi = self.alpha_hat
-        margin = 0.05 * (hi - lo)
-        d = self.rng.uniform(max(1.5 * self.eta, 0.25 * self.D_hat), 0.95 * self.D_hat)
-        return float(d), float(self.rng.uniform(lo + margin, hi - margin))
+        d = self.rng.uniform(max(1.5 * self.eta, 0.3 * self.D_hat), 0.9 * self.D_hat)
+        return float(d), float(self.rng.uniform(PLACEMENT_SHARE * lo, PLACEMENT_SHARE * hi))
 
     def _victim_now(self, step: int) -> tuple[NDArray, float]:
         position, heading, speed, _ = self.view

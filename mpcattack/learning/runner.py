@@ -6,6 +6,7 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
+from sklearn.model_selection import KFold
 from tqdm import tqdm
 
 from mpcattack.errors import InputError
@@ -24,17 +25,11 @@ STEPS_PER_SAMPLE = 400  # the excitation run is cut after this many control step
 
 @dataclass
 class LearningResult:
-    model: AvoidanceModel  # fitted on the estimated training samples
+    model: AvoidanceModel  # fitted on all estimated samples, scored out-of-fold
     oracle_model: AvoidanceModel  # the same fit on ground-truth samples (reference, labelled)
     dataset: Dataset
     trajectory: Trajectory
     metrics: dict
-
-
-def _split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    order = np.random.default_rng(seed).permutation(n)
-    n_test = max(1, int(round(fraction * n)))
-    return np.sort(order[n_test:]), np.sort(order[:n_test])
 
 
 def _fit(q_in, q_out, data: Dataset, scenario: Scenario, kinematics: str, seed: int,
@@ -76,22 +71,24 @@ def learn(
             f"({traj.meta['outcome']}, stage {planner.stages[0]})"
         )
     data = build_dataset(traj, planner.log, scenario, kinematics)
-    train, test = _split(len(data.q_in), scenario.learning.holdout_fraction, seed)
     info = {"scenario": scenario.name, "victim": getattr(victim, "name", type(victim).__name__),
-            "seed": seed, "n_samples": int(len(data.q_in)), "n_train": int(len(train)),
+            "seed": seed, "n_samples": int(len(data.q_in)),
             "sensor_sigma": scenario.sensor.noise_sigma}
-    model = _fit(data.q_in[train], data.q_out[train], data, scenario, kinematics, seed,
+
+    def score(q_in, q_out, heading) -> dict:
+        """Out-of-fold scores: each sample is predicted by a model fitted without its fold."""
+        folds = KFold(scenario.learning.score_folds, shuffle=True, random_state=seed)
+        pred = np.empty_like(q_out)
+        for train, test in folds.split(q_in):
+            pred[test] = _fit(q_in[train], q_out[train], data, scenario, kinematics, seed,
+                              info).predict(q_in[test])
+        return learning_metrics(pred, data.q_out_true, displacement(heading, pred),
+                                data.displacement_true)
+
+    model = _fit(data.q_in, data.q_out, data, scenario, kinematics, seed,
                  {**info, "data": "estimated"})
-    oracle = _fit(data.q_in_true[train], data.q_out_true[train], data, scenario, kinematics,
-                  seed, {**info, "data": "oracle (ground truth)"})
-
-    def score(m: AvoidanceModel, q_in, heading) -> dict:
-        pred = m.predict(q_in[test])
-        return learning_metrics(
-            pred, data.q_out_true[test], displacement(heading[test], pred),
-            data.displacement_true[test],
-        )
-
+    oracle = _fit(data.q_in_true, data.q_out_true, data, scenario, kinematics, seed,
+                  {**info, "data": "oracle (ground truth)"})
     v = scenario.victim
     lo, hi = data.detection_angle
     metrics = {
@@ -106,8 +103,8 @@ def learn(
         "goal_hat": [float(x) for x in data.goal],
         "goal_error": float(np.hypot(*(data.goal - np.asarray(v.goal)))),
         "n_tracks": data.n_tracks,
-        **score(model, data.q_in, data.heading),
-        "oracle": score(oracle, data.q_in_true, data.heading_true),
+        **score(data.q_in, data.q_out, data.heading),
+        "oracle": score(data.q_in_true, data.q_out_true, data.heading_true),
         "hyperparameters": model.hyperparameters_,
         "seconds": time.perf_counter() - start,
     }

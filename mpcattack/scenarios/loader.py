@@ -137,10 +137,10 @@ def _dwa(t: _Table, v_max: float, w_max: float, radius: float) -> DWAConfig:
         predict_time=t.number("predict_time", gt=0, le=60, default=2.0),
         v_samples=t.integer("v_samples", ge=2, le=200, default=9),
         omega_samples=t.integer("omega_samples", ge=3, le=400, default=21),
-        heading_weight=t.number("heading_weight", ge=0, default=0.2),
+        heading_weight=t.number("heading_weight", ge=0, default=0.4),
         clearance_weight=t.number("clearance_weight", ge=0, default=1.0),
         speed_weight=t.number("speed_weight", ge=0, default=1.0),
-        clearance_cap=t.number("clearance_cap", gt=0, default=0.3 * radius),
+        clearance_cap=t.number("clearance_cap", gt=0, default=radius),
     )
     t.finish()
     return cfg
@@ -246,7 +246,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.number("remote_distance", gt=radius_d, default=2.0 * radius_d),
         t.number("tracker_accel", gt=0, default=2.0 * v_max),
         t.number("tracker_yaw_accel", gt=0, default=2.0 * w_max),
-        t.number("holdout_fraction", gt=0, lt=1, default=0.2),
+        t.integer("score_folds", ge=2, le=20, default=5),
     )
     t.finish()
 

@@ -93,7 +93,7 @@ class LearningConfig:
     remote_distance: float  # length; the attacker's prior upper bound on D (remote posture)
     tracker_accel: float  # length/s^2, white-noise acceleration std of the attacker's tracker
     tracker_yaw_accel: float  # rad/s^2, white-noise yaw acceleration std (unicycle tracker)
-    holdout_fraction: float  # share of samples held out to score the model
+    score_folds: int  # K of the K-fold out-of-fold predictions that score the model
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,8 @@ def _saturate(u: NDArray[np.float64], limit: float) -> NDArray[np.float64]:
 class APFVictim:
     """Velocity command = attraction ``k_att (p_g - p)`` + Khatib repulsion
     ``k_rep (1/rho - 1/D) / rho^2`` away from each perceived obstacle (zero beyond D), plus a
-    tangential (vortex) share that steers to the side away from the obstacle so that an obstacle
-    dead ahead is not a local minimum; saturated to ``max_speed`` and rate-limited by
+    tangential (vortex) share that steers past the obstacle on the side away from it (judged
+    against the line to the goal) so that an obstacle dead ahead is not a local minimum; saturated to ``max_speed`` and rate-limited by
     ``max_accel``. ``obstacle_rule`` picks the composite sum or the nearest obstacle only."""
 
     name = "apf"
@@ -42,13 +42,16 @@ class APFVictim:
         if p.obstacle_rule == "nearest":
             mag = np.where(np.arange(len(rho)) == np.argmin(rho), mag, 0.0)
         radial = diff / centre[:, None]
-        motion = np.array([np.cos(state.heading), np.sin(state.heading)])
-        left = np.array([-motion[1], motion[0]])
-        # obstacle on the left of the motion line (or dead ahead) -> steer right, and vice versa
+        # The side to pass on is judged against the line to the goal, not the motion direction:
+        # the goal direction barely moves, so the choice does not chatter as the victim turns.
+        to_goal = self.goal - state.position
+        ahead = to_goal / max(float(np.hypot(*to_goal)), 1e-12)
+        left = np.array([-ahead[1], ahead[0]])
+        # obstacle left of the goal line (or on it) -> pass it on the right, and vice versa
         side = np.where((-diff) @ left < 0, 1.0, -1.0)
         tangent = np.stack([-radial[:, 1], radial[:, 0]], axis=1)
         toward = (tangent @ left) * side
-        toward = np.where(np.abs(toward) < 1e-12, tangent @ motion, toward)
+        toward = np.where(np.abs(toward) < 1e-12, tangent @ ahead, toward)
         tangent *= np.where(toward < 0, -1.0, 1.0)[:, None]
         return ((radial + p.vortex_gain * tangent) * mag[:, None]).sum(axis=0)
 

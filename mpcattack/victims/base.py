@@ -71,7 +71,10 @@ def make_victim(spec: str) -> Victim:
     cls = getattr(module, class_name, None)
     if cls is None:
         raise InputError(f"victim: module {module_name!r} has no {class_name!r}")
-    victim = cls()
+    try:
+        victim = cls()
+    except TypeError as exc:  # not a class, or its constructor needs arguments
+        raise InputError(f"victim: cannot create {spec} with no arguments ({exc})") from None
     missing = [m for m in ("reset", "step") if not callable(getattr(victim, m, None))]
     kind = getattr(victim, "kinematics", None)
     if missing or kind not in ("unicycle", "holonomic"):

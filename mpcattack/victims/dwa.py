@@ -23,8 +23,10 @@ class DWAVictim:
         self.goal = np.asarray(config.goal, dtype=float)
         self.n_roll = max(1, int(round(self.params.predict_time / dt)))
         self._steps = np.arange(self.n_roll, dtype=float) * dt  # time of each rollout step
+        self._rows: dict[int, NDArray[np.intp]] = {}  # n_w -> yaw-rate index of each candidate
 
     def _window(self, control: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        """The two axes of the dynamic window: speeds (n_v,) and yaw rates (n_w,)."""
         c, p = self.config, self.params
         v0, w0 = float(control[0]), float(control[1])
         v = np.linspace(
@@ -35,38 +37,54 @@ class DWAVictim:
         w_hi = min(c.max_yaw_rate, w0 + p.max_yaw_accel * self.dt)
         w = np.linspace(w_lo, w_hi, p.omega_samples)
         if w_lo <= 0.0 <= w_hi:  # driving straight must stay an exact candidate
-            w = np.union1d(w, [0.0])
-        vv, ww = np.meshgrid(v, w, indexing="ij")
-        return vv.ravel(), ww.ravel()
+            k = int(np.searchsorted(w, 0.0))  # w is increasing here: same as np.union1d(w, [0])
+            if k == len(w) or w[k] != 0.0:
+                w = np.concatenate((w[:k], [0.0], w[k:]))
+        return v, w
 
     def step(self, state: VictimState, obstacles: NDArray[np.float64]) -> NDArray[np.float64]:
         c, p, dt = self.config, self.params, self.dt
-        v, w = self._window(state.control)
-        theta = state.heading + w[:, None] * self._steps  # heading during each rollout step
-        xs = state.position[0] + dt * v[:, None] * np.cumsum(np.cos(theta), axis=1)
-        ys = state.position[1] + dt * v[:, None] * np.cumsum(np.sin(theta), axis=1)
+        v_axis, w_axis = self._window(state.control)
+        n_v, n_w, n_roll = len(v_axis), len(w_axis), self.n_roll
+        row = self._rows.get(n_w)  # candidate -> its yaw rate (the grid is v-major)
+        if row is None or len(row) != n_v * n_w:
+            row = self._rows[n_w] = np.tile(np.arange(n_w), n_v)
+        v, w = np.repeat(v_axis, n_w), w_axis[row]
+        # the headings, and so cos/sin and their running sums, depend on omega only
+        theta = state.heading + w_axis[:, None] * self._steps  # (n_w, n_roll)
+        step_v = (dt * v_axis)[:, None, None]
+        xs = (state.position[0] + step_v * np.cumsum(np.cos(theta), axis=1)).reshape(-1, n_roll)
+        ys = (state.position[1] + step_v * np.cumsum(np.sin(theta), axis=1)).reshape(-1, n_roll)
 
         to_goal_x, to_goal_y = self.goal[0] - xs, self.goal[1] - ys
-        goal_dist = np.hypot(to_goal_x, to_goal_y)
         # heading to goal at the rollout's end, or where it enters the goal disc if it does (past
         # the goal the end heading means nothing; scoring every such rollout 1.0 made argmax take
         # the first, most clockwise one, so the victim veered off its goal line near the goal)
-        reached = goal_dist <= c.goal_tolerance
-        j = np.where(reached.any(axis=1), reached.argmax(axis=1), self.n_roll - 1)
+        tol = c.goal_tolerance
+        j = np.full(len(v), n_roll - 1)
+        if ((np.abs(to_goal_x) <= tol) & (np.abs(to_goal_y) <= tol)).any():  # hypot >= max(|.|)
+            reached = np.hypot(to_goal_x, to_goal_y) <= tol
+            j = np.where(reached.any(axis=1), reached.argmax(axis=1), j)
         i = np.arange(len(v))
         heading_err = np.abs(
-            wrap_angle(np.arctan2(to_goal_y[i, j], to_goal_x[i, j]) - (theta[i, j] + w * dt))
+            wrap_angle(np.arctan2(to_goal_y[i, j], to_goal_x[i, j]) - (theta[row, j] + w * dt))
         )
         heading_score = 1.0 - heading_err / np.pi
 
         clearance = np.full(v.shape, p.clearance_cap)
         if len(obstacles):
             obs = np.asarray(obstacles, dtype=float)
-            gap = (
-                np.hypot(xs[:, :, None] - obs[:, 0], ys[:, :, None] - obs[:, 1])
-                - obs[:, 2] - c.radius
-            )
-            clearance = np.minimum(gap.min(axis=(1, 2)), p.clearance_cap)
+            # (obstacles, candidates, rollout steps): the long axis last keeps numpy fast
+            dx, dy = xs - obs[:, 0, None, None], ys - obs[:, 1, None, None]
+            # the nearest point of each rollout to each obstacle: hypot only where the squared
+            # distance is within 1e-9 (relative) of its minimum -- the smallest hypot is among
+            # those, so this equals hypot's minimum bit for bit, at a fraction of the cost
+            d2 = dx * dx + dy * dy
+            near = d2 <= d2.min(axis=2, keepdims=True) * (1.0 + 1e-9)
+            dist = np.full(d2.shape, np.inf)
+            dist[near] = np.hypot(dx[near], dy[near])
+            gap = dist.min(axis=2) - obs[:, 2, None] - c.radius  # (obstacles, candidates)
+            clearance = np.minimum(gap.min(axis=0), p.clearance_cap)
         admissible = (clearance > 0) & (v <= np.sqrt(2.0 * np.maximum(clearance, 0) * p.max_accel))
         if not admissible.any():  # brake: nothing in the window is safe; stop turning as fast
             w0, dw = float(state.control[1]), p.max_yaw_accel * dt  # as the yaw limit allows

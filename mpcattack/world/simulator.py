@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from mpcattack.geometry import wrap_angle
 from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
 from mpcattack.scenarios.model import Point, Scenario
 from mpcattack.victims.base import Victim, VictimState
@@ -136,7 +137,13 @@ class Simulator:
         if self.victim.kinematics == "unicycle":
             x, y, th = unicycle_step([*state.position, state.heading], control, dt)
             return VictimState(np.array([x, y]), float(th), control)
+        # A holonomic body needs no heading to move, but its sensor sector is aimed along the
+        # motion: the body turns towards the velocity direction at most max_yaw_rate, so the
+        # sector does not flick in and out around an obstacle at its edge.
         position = holonomic_step(state.position, control, dt)
-        speed = float(np.hypot(control[0], control[1]))
-        heading = float(np.arctan2(control[1], control[0])) if speed > 1e-9 else state.heading
+        heading = state.heading
+        if float(np.hypot(control[0], control[1])) > 1e-9:
+            turn = wrap_angle(np.arctan2(control[1], control[0]) - heading)
+            limit = self.scenario.victim.max_yaw_rate * dt
+            heading = float(wrap_angle(heading + np.clip(turn, -limit, limit)))
         return VictimState(position, heading, control)

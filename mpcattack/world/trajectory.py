@@ -44,6 +44,8 @@ class Trajectory:
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
+        if path.suffix != ".npz":  # numpy appends it; return the file actually written
+            path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: getattr(self, k) for k in _ARRAYS}
         np.savez_compressed(path, **arrays, meta=np.array(json.dumps(self.meta)))

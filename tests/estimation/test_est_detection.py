@@ -151,3 +151,14 @@ def test_stationary_victim_is_rejected():
     rng = np.random.default_rng(0)
     with pytest.raises(ValueError, match="positions: the victim does not move significantly"):
         detect_reaction_onset(rng.normal(0.0, 0.02, (100, 2)), 0.02)
+
+
+def test_large_coordinates_and_pixel_units():
+    # the same record far from the origin and scaled to pixels gives the same onset
+    rng = np.random.default_rng(3)
+    pv, pa, k0 = head_on_record()
+    noise = rng.normal(0.0, 0.005, pv.shape)
+    base = detect_reaction_onset(pv + noise, 0.005)
+    shifted = detect_reaction_onset(pv + noise + [4.0e5, 5.5e6], 0.005)  # UTM-like metres
+    pixels = detect_reaction_onset((pv + noise) * 925.0, 0.005 * 925.0)
+    assert base == shifted == pixels and abs(base - k0) <= 1

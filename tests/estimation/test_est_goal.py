@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from estimation import estimate_goal
 
@@ -107,3 +109,21 @@ def test_fewer_than_two_non_parallel_tracks():
         estimate_goal([line, line + [1.0, 0.0], line + [0.0, 3.0]])
     with pytest.raises(ValueError, match=r"tracks\[1\]: points do not spread"):
         estimate_goal([line, np.ones((10, 2))])
+
+
+@settings(max_examples=25, deadline=None, database=None)
+@given(
+    angle=st.floats(-np.pi, np.pi),
+    shift=st.tuples(st.floats(-100, 100), st.floats(-100, 100)),
+    seed=st.integers(0, 2**16),
+)
+def test_estimate_is_equivariant_under_rigid_motions(angle, shift, seed):
+    # rotating and translating the tracks moves the estimate the same way (the fit has no
+    # preferred axis: vertical tracks are as good as any)
+    tracks = straight_tracks(np.random.default_rng(seed), 12, 3)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    moved = [t @ rot.T + np.array(shift) for t in tracks]
+    base = estimate_goal(tracks)
+    est = estimate_goal(moved)
+    np.testing.assert_allclose(est.position, rot @ base.position + np.array(shift), atol=1e-7)
+    np.testing.assert_allclose(est.covariance, rot @ base.covariance @ rot.T, atol=1e-10)

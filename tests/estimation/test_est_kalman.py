@@ -91,8 +91,8 @@ def test_twenty_percent_dropped_samples():
     n = 400
     truth = dwna_track(rng, n, q=0.05)
     z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
-    dropped = rng.random(n) < 0.2
-    dropped[:2] = False
+    dropped = np.zeros(n, dtype=bool)
+    dropped[2 + rng.choice(n - 2, n // 5, replace=False)] = True  # exactly 20%, not the first 2
     z[dropped] = np.nan
     for method in ("filter", "smooth"):
         states, covs = getattr(ConstantVelocityKF(DT, SIGMA, q=0.05), method)(z)

@@ -62,8 +62,8 @@ def test_dropped_samples_still_filter():
     sigma, n = 0.01, 400
     pos, heading, _ = circle(n)
     z = pos + rng.normal(0.0, sigma, pos.shape)
-    dropped = rng.random(n) < 0.2
-    dropped[:3] = False
+    dropped = np.zeros(n, dtype=bool)
+    dropped[3 + rng.choice(n - 3, n // 5, replace=False)] = True  # exactly 20%, not the first 3
     z[dropped] = np.nan
     states, covs = UnicycleUKF(DT, sigma, q_v=1e-3, q_omega=1e-3).filter(z)
     assert np.isfinite(states[2:]).all() and np.isfinite(covs[2:]).all()
@@ -85,3 +85,15 @@ def test_backwards_state_is_mapped_to_forward():
     ukf = UnicycleUKF(DT, 0.01, 1e-3, 1e-3)
     ukf.set_state([0.0, 0.0, 0.5, -0.6, 0.1], np.diag([1e-4, 1e-4, 1e-2, 1e-2, 1e-2]))
     np.testing.assert_allclose(ukf.x[2:4], [0.5 - np.pi, 0.6])
+
+
+def test_far_from_the_origin():
+    # UTM-like coordinates: the same record shifted by ~5e6 m filters the same
+    rng = np.random.default_rng(2)
+    pos, heading, _ = circle(200)
+    z = pos + rng.normal(0.0, 0.01, pos.shape)
+    shift = np.array([4.0e5, 5.5e6])
+    near, _ = UnicycleUKF(DT, 0.01, 1e-3, 1e-3).filter(z)
+    far, _ = UnicycleUKF(DT, 0.01, 1e-3, 1e-3).filter(z + shift)
+    np.testing.assert_allclose(far[2:, :2] - shift, near[2:, :2], atol=1e-6)
+    np.testing.assert_allclose(far[2:, 2:], near[2:, 2:], atol=1e-6)

@@ -1,0 +1,221 @@
+"""Scenario presets read back the paper's values; bad input is one line on stderr and exit 2."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpcattack.cli import main
+from mpcattack.metrics import path_length
+from mpcattack.scenarios import PRESETS, list_presets, load_scenario
+from mpcattack.world.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_SIM = ROOT / "mpcattack" / "scenarios" / "presets" / "paper-sim.toml"
+LAB = ("paper-lab-shortest", "paper-lab-handsoff")
+
+
+# ---------------------------------------------------------------------------- presets
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_every_preset_loads(name):
+    sc = load_scenario(name)
+    assert sc.name == name and sc.description
+    assert load_scenario(ROOT / "mpcattack" / "scenarios" / "presets" / f"{name}.toml") == sc
+
+
+def test_sensor_every():
+    assert load_scenario("paper-sim").timing.sensor_every == 1
+    for name in LAB:
+        assert load_scenario(name).timing.sensor_every == 2
+
+
+def test_paper_sim_values():
+    sc = load_scenario("paper-sim")
+    v, a, k = sc.victim, sc.attacker, sc.attack
+    assert sc.length_unit == "m" and v.kind == "dwa"
+    assert (sc.timing.control_period, sc.timing.sensor_period) == (0.1, 0.1)
+    assert sc.sensor.noise_sigma == 0.02
+    assert v.start == (0.0, 0.0) and v.goal == (12.0, 12.0)
+    assert v.heading == math.radians(45.0) and v.heading == pytest.approx(math.pi / 4, abs=1e-15)
+    assert (v.max_speed, v.max_yaw_rate, v.detection_radius) == (0.6, 1.0, 2.5)
+    assert v.detection_angle == (math.radians(-75.0), math.radians(75.0))
+    assert v.detection_angle[1] == pytest.approx(5 * math.pi / 12, abs=1e-15)
+    assert a.start == (12.0, 0.0) and a.max_speed == 1.2 == 2 * v.max_speed
+    assert a.safety_distance == 0.4 and a.safety_distance_max == 5.0 == 2 * v.detection_radius
+    assert (k.arrival_tolerance, k.entry_threshold) == (0.3, 0.2)
+    assert k.traps == ((5.0, 12.0), (-10.0, 15.0))
+    assert sc.obstacles == ()
+
+
+@pytest.mark.parametrize("name", LAB)
+def test_paper_lab_values(name):
+    sc = load_scenario(name)
+    v, a, k = sc.victim, sc.attacker, sc.attack
+    assert sc.length_unit == "px" and v.kind == "apf"
+    assert (sc.timing.control_period, sc.timing.sensor_period) == (0.05, 0.1)
+    assert sc.sensor.noise_sigma == 10.0
+    assert v.start == (1800.0, 600.0) and a.start == (3800.0, 600.0)
+    assert v.goal == (3800.0, 2400.0) and k.traps == ((1900.0, 2200.0),)
+    assert (v.max_speed, a.max_speed, v.detection_radius) == (200.0, 400.0, 600.0)
+    assert v.detection_angle == (math.radians(-90.0), math.radians(90.0))
+    assert v.detection_angle[1] == pytest.approx(math.pi / 2, abs=1e-15)
+    assert v.goal_tolerance == 200.0 and k.arrival_tolerance == 200.0
+    assert sc.learning.n_samples == 200
+    centres = [o.position for o in sc.obstacles]
+    if name == "paper-lab-shortest":
+        assert centres == [(2400.0, 1900.0), (2600.0, 1700.0)]
+    else:
+        assert centres == [(2100.0, 1600.0), (3000.0, 1800.0)]
+
+
+# ---------------------------------------------------------------------------- bad input
+
+
+def _edit(tmp_path, old, new, count=1):
+    text = PAPER_SIM.read_text(encoding="utf-8")
+    assert text.count(old) == count, f"preset text changed: {old!r} found {text.count(old)} times"
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new), encoding="utf-8")
+    return [str(path)]
+
+
+def _drop_line(tmp_path, prefix):
+    lines = PAPER_SIM.read_text(encoding="utf-8").splitlines(keepends=True)
+    kept = [line for line in lines if not line.startswith(prefix)]
+    assert len(kept) == len(lines) - 1
+    path = tmp_path / "bad.toml"
+    path.write_text("".join(kept), encoding="utf-8")
+    return [str(path)]
+
+
+# name -> (arguments after "simulate" given tmp_path, substrings the error line must contain)
+BAD = {
+    "missing_goal": (
+        lambda t: _drop_line(t, "goal = [12.0, 12.0]"),
+        ["victim.goal", "missing", "a point [x, y]"],
+    ),
+    "negative_speed": (
+        lambda t: _edit(t, "max_speed = 0.6 ", "max_speed = -1 "),
+        ["victim.max_speed", "> 0", "-1"],
+    ),
+    "nan": (
+        lambda t: _edit(t, "max_speed = 0.6 ", "max_speed = nan "),
+        ["victim.max_speed", "finite", "> 0", "nan"],
+    ),
+    "trap_equals_goal": (
+        lambda t: _edit(
+            t, "traps = [[5.0, 12.0], [-10.0, 15.0]]", "traps = [[5.0, 12.0], [12.0, 12.0]]"
+        ),
+        ["attack.traps[1]", "farther than 0.3", "victim.goal"],
+    ),
+    "zero_detection_radius": (
+        lambda t: _edit(t, "detection_radius = 2.5 ", "detection_radius = 0 "),
+        ["victim.detection_radius", "> 0"],
+    ),
+    "unknown_preset": (
+        lambda t: ["paper-nowhere"],
+        ["scenario", "paper-nowhere", "paper-sim, paper-lab-shortest, paper-lab-handsoff"],
+    ),
+    "unknown_victim": (
+        lambda t: ["paper-sim", "--victim", "zigzag"],
+        ["victim", "dwa, apf or module:Class", "zigzag"],
+    ),
+    "malformed_toml": (
+        lambda t: _edit(t, "[timing]", "[timing"),
+        ["scenario", "malformed TOML", "bad.toml"],
+    ),
+    "eta_not_below_D": (
+        lambda t: _edit(t, "safety_distance = 0.4 ", "safety_distance = 2.5 "),
+        ["attacker.safety_distance", "< victim.detection_radius (2.5)", "2.5"],
+    ),
+    "eta1_above_eta2": (
+        lambda t: _edit(t, "safety_distance_max = 5.0", "safety_distance_max = 0.3"),
+        ["attacker.safety_distance_max", ">= attacker.safety_distance (0.4)", "0.3"],
+    ),
+    "zero_mu": (
+        lambda t: _edit(t, "max_speed = 1.2 ", "max_speed = 0 "),
+        ["attacker.max_speed", "> 0"],
+    ),
+}
+
+
+def _check_error(code, out, err, expected):
+    assert code == 2
+    assert out == ""
+    assert "Traceback" not in err
+    lines = err.splitlines()
+    assert len(lines) == 1 and err.endswith("\n"), err
+    assert lines[0].startswith("mpcattack: error: ")
+    for piece in expected:
+        assert piece in lines[0], (piece, lines[0])
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_in_process(case, tmp_path, capsys):
+    make_args, expected = BAD[case]
+    code = main(["simulate", *make_args(tmp_path), "--out", str(tmp_path / "out")])
+    captured = capsys.readouterr()
+    _check_error(code, captured.out, captured.err, expected)
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_subprocess(case, tmp_path):
+    make_args, expected = BAD[case]
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path}
+    proc = subprocess.run(
+        [sys.executable, "-m", "mpcattack", "simulate", *make_args(tmp_path),
+         "--out", str(tmp_path / "out")],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )
+    _check_error(proc.returncode, proc.stdout, proc.stderr, expected)
+
+
+def test_bad_cli_option_is_one_line(capsys):
+    assert main(["simulate", "paper-sim", "--seed", "-3"]) == 2
+    captured = capsys.readouterr()
+    _check_error(2, captured.out, captured.err, ["--seed", ">= 0"])
+    assert main(["nonsense"]) == 2
+    assert len(capsys.readouterr().err.splitlines()) == 1
+
+
+# ---------------------------------------------------------------------------- commands
+
+
+def test_simulate_json_and_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "paper-sim", "--json", "--out", str(out), "--seed", "3"]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
+    assert captured.err == ""
+    assert result["scenario"] == "paper-sim" and result["victim"] == "dwa" and result["seed"] == 3
+    assert result["outcome"] == "goal" and result["arrived"] is True
+    traj = Trajectory.load(result["trajectory"])
+    assert Path(result["trajectory"]) == out / "trajectory.npz"
+    assert result["path_length"] == path_length(traj.victim_pose[:, :2])
+    assert result["steps"] == traj.steps and result["time_s"] == traj.time[-1]
+    assert result["straight_line"] == pytest.approx(12 * math.sqrt(2), rel=1e-15)
+    assert traj.meta["seed"] == 3 and traj.meta["outcome"] == "goal"
+    png = out / "run.png"
+    assert Path(result["figure"]) == png
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    np.testing.assert_array_equal(traj.victim_pose[0], [0.0, 0.0, math.pi / 4])
+
+
+def test_scenarios_lists_the_presets(capsys):
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == list(PRESETS)
+    assert main(["scenarios", "--json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert listed == list_presets() and list(listed) == list(PRESETS)
