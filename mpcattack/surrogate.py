@@ -88,7 +88,9 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)
     args, names = [pose, vel, p_a], ["pose", "vel", "p_a"]
     return Surrogate(
-        step=ca.Function("victim_step", args, [next_pose, next_vel], names, ["next_pose", "next_vel"]),
+        step=ca.Function(
+            "victim_step", args, [next_pose, next_vel], names, ["next_pose", "next_vel"]
+        ),
         q_out=ca.Function("q_out", args, [q], names, ["q_out"]),
         gate=ca.Function("gate", [pose, p_a], [gate], ["pose", "p_a"], ["gate"]),
         n_centres=sum(len(e.coef) for e in model.expansions_),

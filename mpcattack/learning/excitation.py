@@ -33,7 +33,6 @@ from estimation import (
     onset_changepoint,
     reaction_onset,
 )
-
 from mpcattack.geometry import wrap_angle
 from mpcattack.planners.base import Knowledge, Observation
 from mpcattack.scenarios.model import Scenario

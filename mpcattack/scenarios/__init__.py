@@ -1,4 +1,4 @@
-"""Scenario files (TOML) loaded into frozen, validated dataclasses; presets ship inside the package."""
+"""Scenario files (TOML) loaded into frozen, validated dataclasses; presets ship in the package."""
 
 from mpcattack.scenarios.loader import PRESETS, list_presets, load_scenario, parse_scenario
 from mpcattack.scenarios.model import (

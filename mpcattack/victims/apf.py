@@ -18,8 +18,9 @@ class APFVictim:
     """Velocity command = attraction ``k_att (p_g - p)`` + Khatib repulsion
     ``k_rep (1/rho - 1/D) / rho^2`` away from each perceived obstacle (zero beyond D), plus a
     tangential (vortex) share that steers past the obstacle on the side away from it (judged
-    against the line to the goal) so that an obstacle dead ahead is not a local minimum; saturated to ``max_speed`` and rate-limited by
-    ``max_accel``. ``obstacle_rule`` picks the composite sum or the nearest obstacle only."""
+    against the line to the goal) so that an obstacle dead ahead is not a local minimum;
+    saturated to ``max_speed`` and rate-limited by ``max_accel``. ``obstacle_rule`` picks the
+    composite sum or the nearest obstacle only."""
 
     name = "apf"
     kinematics = "holonomic"

@@ -63,7 +63,9 @@ def make_victim(spec: str) -> Victim:
         return APFVictim()
     module_name, sep, class_name = spec.partition(":")
     if not sep or not module_name or not class_name:
-        raise InputError(f"victim: must be one of {', '.join(BUILTIN)} or module:Class (got {spec!r})")
+        raise InputError(
+            f"victim: must be one of {', '.join(BUILTIN)} or module:Class (got {spec!r})"
+        )
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
