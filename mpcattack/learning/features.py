@@ -5,8 +5,9 @@ velocity state ``v1 = v`` (speed, length/s) and ``v2 = omega`` (turn rate of the
 for both kinematics (the paper's ``v_x, v_y`` for a holonomic robot would tie the model to the
 world frame), acceleration of the speed (length/s^2), victim-attacker distance (length) and
 bearing of the attacker relative to the victim's heading (rad).
-``Q_out = [delta_s, delta_theta]``: distance travelled over the next sensor period T~ (length) and the direction of that displacement relative to the current heading
-(rad) — eq. (11) taken relative to the heading, so that ``delta_theta = 0`` when the victim drives
+``Q_out = [delta_s, delta_theta]``: distance travelled over the next sensor period T~ (length)
+and the direction of that displacement relative to the current heading (rad) — eq. (11) taken
+relative to the heading, so that ``delta_theta = 0`` when the victim drives
 straight on and its sign is the side it turns to.
 
 The victim's next state follows from Q_out: it moves ``delta_s`` along ``theta + delta_theta``
