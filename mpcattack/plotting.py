@@ -24,8 +24,8 @@ def plot_run(
     v, a, unit = traj.victim_pose, traj.attacker_position, scenario.length_unit
     # one line per trial: a victim put back at its start is not a jump across the map
     breaks = np.flatnonzero(np.diff(traj.trial)) + 1
-    path = np.insert(v[:, :2], breaks, np.nan, axis=0)
-    ax.plot(path[:, 0], path[:, 1], "-", color="tab:blue", lw=1.8, label="victim")
+    line = np.insert(v[:, :2], breaks, np.nan, axis=0)  # not ``path``: that is the file
+    ax.plot(line[:, 0], line[:, 1], "-", color="tab:blue", lw=1.8, label="victim")
     ax.plot(a[:, 0], a[:, 1], "-", color="tab:red", lw=1.2, label="attacker")
     if len(traj.observation):
         ax.plot(*traj.observation.T, ".", ms=1.5, color="tab:blue", alpha=0.3, label="sensor")

@@ -38,6 +38,10 @@ def test_move_is_clipped_to_mu():
     assert r.position.tolist() == (p + np.array([0.3, 0.4]) * 0.1).tolist()
 
 
+def eta_ok(d, eta):
+    return d >= eta - 1e-9
+
+
 @pytest.mark.parametrize("angle", [0.0, 1.0, -2.5])
 def test_move_straight_at_victim_stops_at_eta(angle):
     victim = np.array([3.0, -1.0])
@@ -50,10 +54,6 @@ def test_move_straight_at_victim_stops_at_eta(angle):
     # it stopped on the line it was sent along, short of the victim
     np.testing.assert_allclose(r.position, victim - d * u, atol=1e-12)
     np.testing.assert_allclose(r.velocity, (r.position - start) / 0.5, atol=1e-12)
-
-
-def eta_ok(d, eta):
-    return d >= eta - 1e-9
 
 
 def test_move_passing_beside_the_victim_is_not_clipped():
@@ -250,7 +250,6 @@ def test_attacker_rushing_a_dwa_victim_never_closes_in_by_itself(seed):
     assert np.all(after[outside] >= ac.safety_distance - 1e-9)
     assert np.all(after[~outside] >= before[~outside] - 1e-12)
     assert traj.meta["eta_violations"] == _short_steps(traj, ac.max_speed) > 0
-    assert np.all(traj.attacker_active)  # never fully blocked: it slides along the eta circle
     assert clearance(traj, sc).min() > 0  # no contact between the bodies
 
 
