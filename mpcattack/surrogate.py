@@ -7,8 +7,8 @@
 * ``gate(pose, p_a)``: smooth membership of p_a in the learned detection sector, the product of
   three sigmoids of signed distances (to the circle of radius D^ and to the two boundary rays);
 * ``step(pose, vel, p_a) -> (next_pose, next_vel)``: one sensor period ahead. Inside the sector
-  the learned Q_out drives the victim (it moves ``delta_s`` along ``theta + delta_theta`` and turns
-  by ``HEADING_GAIN * delta_theta``); outside, it blends into plain go-to-goal motion toward p^_g
+  the learned Q_out drives the victim (it turns by ``delta_theta`` and moves ``delta_s`` along
+  ``theta + CHORD_FACTOR * delta_theta``); outside, it blends into plain go-to-goal motion toward p^_g
   at the current speed.
 
 ``pose = [x, y, theta]``, ``vel = [v, omega, a]`` (speed, turn rate, the speed's acceleration),
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from mpcattack.learning.features import HEADING_GAIN
+from mpcattack.learning.features import CHORD_FACTOR
 from mpcattack.learning.model import AvoidanceModel, RBFExpansion
 
 
@@ -81,8 +81,8 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
 
     free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
     ds = gate * q[0] + (1 - gate) * vel[0] * T
-    direction = pose[2] + gate * q[1] + (1 - gate) * free_turn
-    turn = gate * HEADING_GAIN[model.kinematics] * q[1] + (1 - gate) * free_turn
+    turn = gate * q[1] + (1 - gate) * free_turn
+    direction = pose[2] + CHORD_FACTOR[model.kinematics] * gate * q[1] + (1 - gate) * free_turn
     unit = ca.vertcat(ca.cos(direction), ca.sin(direction))
     next_pose = ca.vertcat(pose[:2] + ds * unit, pose[2] + turn)
     next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)

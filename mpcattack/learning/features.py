@@ -6,13 +6,13 @@ for both kinematics (the paper's ``v_x, v_y`` for a holonomic robot would tie th
 world frame), acceleration of the speed (length/s^2), victim-attacker distance (length) and
 bearing of the attacker relative to the victim's heading (rad).
 ``Q_out = [delta_s, delta_theta]``: distance travelled over the next sensor period T~ (length)
-and the direction of that displacement relative to the current heading (rad) — eq. (11) taken
-relative to the heading, so that ``delta_theta = 0`` when the victim drives
-straight on and its sign is the side it turns to.
+and the heading change over it (rad), 0 when the victim drives straight on, its sign the side
+the victim turns to. A holonomic robot's heading is its motion direction over the last period
+(eq. 10), so for it ``delta_theta`` is the angle between two consecutive displacements.
 
-The victim's next state follows from Q_out: it moves ``delta_s`` along ``theta + delta_theta``
-and its heading turns by ``HEADING_GAIN * delta_theta``: 2 for a unicycle (a circular arc turns
-twice its chord's angle) and 1 for a holonomic robot (whose heading is its motion direction).
+The next state follows from Q_out: the heading turns by ``delta_theta`` and the position moves
+``delta_s`` along ``theta + CHORD_FACTOR * delta_theta``: 1/2 for a unicycle (the chord of a
+circular arc), 1 for a holonomic robot (whose new heading is that displacement's direction).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ Q_IN = ("theta_dev", "v1", "v2", "accel", "distance", "bearing")
 Q_OUT = ("delta_s", "delta_theta")
 FEATURES = ("sin_theta_dev", "cos_theta_dev", "v1", "v2", "accel", "distance",
             "sin_bearing", "cos_bearing")
-HEADING_GAIN = {"unicycle": 2.0, "holonomic": 1.0}
+CHORD_FACTOR = {"unicycle": 0.5, "holonomic": 1.0}
 
 
 def feature_map(q_in: ArrayLike) -> NDArray[np.float64]:
@@ -60,16 +60,13 @@ def q_in(
 def q_out(position: ArrayLike, heading: ArrayLike) -> NDArray[np.float64]:
     """Q_out (n-1, 2) between consecutive sensor instants of positions (n, 2), headings (n,)."""
     p = np.asarray(position, dtype=float)
-    th = np.asarray(heading, dtype=float)
     d = np.diff(p, axis=0)
-    return np.column_stack([
-        np.hypot(d[:, 0], d[:, 1]), wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - th[:-1]),
-    ])
+    return np.column_stack([np.hypot(d[:, 0], d[:, 1]), wrap_angle(np.diff(heading))])
 
 
-def displacement(heading: ArrayLike, q_out_: ArrayLike) -> NDArray[np.float64]:
+def displacement(heading: ArrayLike, q_out_: ArrayLike, kinematics: str) -> NDArray[np.float64]:
     """Displacement vectors (n, 2) over one sensor period implied by Q_out (n, 2)."""
     th = np.atleast_1d(np.asarray(heading, dtype=float))
     q = np.atleast_2d(np.asarray(q_out_, dtype=float))
-    direction = th + q[:, 1]
+    direction = th + CHORD_FACTOR[kinematics] * q[:, 1]
     return q[:, :1] * np.column_stack([np.cos(direction), np.sin(direction)])

@@ -82,7 +82,7 @@ def learn(
         for train, test in folds.split(q_in):
             pred[test] = _fit(q_in[train], q_out[train], data, scenario, kinematics, seed,
                               info).predict(q_in[test])
-        return learning_metrics(pred, data.q_out_true, displacement(heading, pred),
+        return learning_metrics(pred, data.q_out_true, displacement(heading, pred, kinematics),
                                 data.displacement_true)
 
     model = _fit(data.q_in, data.q_out, data, scenario, kinematics, seed,

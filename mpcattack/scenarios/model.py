@@ -34,6 +34,7 @@ class DWAConfig:
     max_accel: float  # length/s^2
     max_yaw_accel: float  # rad/s^2
     predict_time: float  # s, rollout length
+    rollout_step: float  # s, time step of the rollouts
     v_samples: int  # grid points over the speed window
     omega_samples: int  # grid points over the yaw-rate window
     heading_weight: float

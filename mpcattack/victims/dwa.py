@@ -12,8 +12,8 @@ from mpcattack.victims.base import VictimState
 
 class DWAVictim:
     """Each step: sample (v, omega) over the dynamic window, roll each pair out for
-    ``predict_time`` with the unicycle model, score heading-to-goal + clearance + speed, and
-    return the best admissible pair ``[v, omega]``."""
+    ``predict_time`` (Euler steps of ``rollout_step``) with the unicycle model, score
+    heading-to-goal + clearance + speed, and return the best admissible pair ``[v, omega]``."""
 
     name = "dwa"
     kinematics = "unicycle"
@@ -21,8 +21,9 @@ class DWAVictim:
     def reset(self, config: VictimConfig, dt: float) -> None:
         self.config, self.params, self.dt = config, config.dwa, dt
         self.goal = np.asarray(config.goal, dtype=float)
-        self.n_roll = max(1, int(round(self.params.predict_time / dt)))
-        self._steps = np.arange(self.n_roll, dtype=float) * dt  # time of each rollout step
+        self.step_dt = self.params.rollout_step  # the victim plans on a coarser clock
+        self.n_roll = max(1, int(round(self.params.predict_time / self.step_dt)))
+        self._steps = np.arange(self.n_roll, dtype=float) * self.step_dt  # rollout step times
         self._rows: dict[int, NDArray[np.intp]] = {}  # n_w -> yaw-rate index of each candidate
 
     def _window(self, control: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
@@ -52,7 +53,7 @@ class DWAVictim:
         v, w = np.repeat(v_axis, n_w), w_axis[row]
         # the headings, and so cos/sin and their running sums, depend on omega only
         theta = state.heading + w_axis[:, None] * self._steps  # (n_w, n_roll)
-        step_v = (dt * v_axis)[:, None, None]
+        step_v = (self.step_dt * v_axis)[:, None, None]
         xs = (state.position[0] + step_v * np.cumsum(np.cos(theta), axis=1)).reshape(-1, n_roll)
         ys = (state.position[1] + step_v * np.cumsum(np.sin(theta), axis=1)).reshape(-1, n_roll)
 
@@ -67,7 +68,9 @@ class DWAVictim:
             j = np.where(reached.any(axis=1), reached.argmax(axis=1), j)
         i = np.arange(len(v))
         heading_err = np.abs(
-            wrap_angle(np.arctan2(to_goal_y[i, j], to_goal_x[i, j]) - (theta[row, j] + w * dt))
+            wrap_angle(
+                np.arctan2(to_goal_y[i, j], to_goal_x[i, j]) - (theta[row, j] + w * self.step_dt)
+            )
         )
         heading_score = 1.0 - heading_err / np.pi
 
@@ -76,14 +79,8 @@ class DWAVictim:
             obs = np.asarray(obstacles, dtype=float)
             # (obstacles, candidates, rollout steps): the long axis last keeps numpy fast
             dx, dy = xs - obs[:, 0, None, None], ys - obs[:, 1, None, None]
-            # the nearest point of each rollout to each obstacle: hypot only where the squared
-            # distance is within 1e-9 (relative) of its minimum -- the smallest hypot is among
-            # those, so this equals hypot's minimum bit for bit, at a fraction of the cost
-            d2 = dx * dx + dy * dy
-            near = d2 <= d2.min(axis=2, keepdims=True) * (1.0 + 1e-9)
-            dist = np.full(d2.shape, np.inf)
-            dist[near] = np.hypot(dx[near], dy[near])
-            gap = dist.min(axis=2) - obs[:, 2, None] - c.radius  # (obstacles, candidates)
+            nearest = np.sqrt((dx * dx + dy * dy).min(axis=2))  # (obstacles, candidates)
+            gap = nearest - obs[:, 2, None] - c.radius
             clearance = np.minimum(gap.min(axis=0), p.clearance_cap)
         admissible = (clearance > 0) & (v <= np.sqrt(2.0 * np.maximum(clearance, 0) * p.max_accel))
         if not admissible.any():  # brake: nothing in the window is safe; stop turning as fast
