@@ -57,8 +57,10 @@ def _features(pose, vel, p_a, goal):
 
 def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     """CasADi functions of the learned model; ``sharpness`` = D^ / (sigmoid width)."""
-    if model.detection_radius is None or model.detection_angle is None or model.goal is None:
-        raise ValueError("model: needs detection_radius, detection_angle and goal to gate")
+    needed = ("detection_radius", "detection_angle", "goal", "sensor_period")
+    missing = [name for name in needed if getattr(model, name) is None]
+    if missing:
+        raise ValueError(f"model: needs {', '.join(missing)} for the surrogate")
     lo, hi = model.detection_angle
     if hi - lo > np.pi:
         raise ValueError("model.detection_angle: sector wider than 180 deg cannot be gated")

@@ -16,6 +16,7 @@ from sklearn.svm import SVR
 from mpcattack.errors import InputError
 from mpcattack.learning.dataset import _rate
 from mpcattack.learning.features import (
+    CHORD_FACTOR,
     FEATURES,
     Q_IN,
     Q_OUT,
@@ -125,33 +126,70 @@ def test_q_out_straight_line():
 
 
 def test_q_out_left_turn():
-    # heading 0 (east), next point 0.06 away at 30 deg to the left
-    pos = np.array([[1.0, 1.0], [1.0 + 0.03 * math.sqrt(3.0), 1.03]])
-    out = q_out(pos, [0.0, 0.0])
-    np.testing.assert_allclose(out, [[0.06, math.pi / 6]], atol=1e-14)
-    # a circular arc of radius R turning by phi: chord 2 R sin(phi/2) at phi/2 from the heading
-    # (why a unicycle's heading turns by twice delta_theta)
+    # a holonomic robot (heading = direction of the last period's motion): east, east, then
+    # 0.06 at 30 deg to the left -> delta_theta = +pi/6 over the second period
+    pos = np.array([[0.0, 1.0], [1.0, 1.0], [1.0 + 0.03 * math.sqrt(3.0), 1.03]])
+    out = q_out(pos, [0.0, 0.0, math.pi / 6])
+    np.testing.assert_allclose(out, [[1.0, 0.0], [0.06, math.pi / 6]], atol=1e-14)
+    # a unicycle on a circular arc of radius R turning by phi: chord 2 R sin(phi / 2)
     R, phi, th0 = 1.5, 0.4, 0.3
-    centre = np.array([0.0, 0.0]) + R * np.array([-math.sin(th0), math.cos(th0)])
-    p0 = np.zeros(2)
+    centre = R * np.array([-math.sin(th0), math.cos(th0)])
     p1 = centre + R * np.array([math.sin(th0 + phi), -math.cos(th0 + phi)])
-    out = q_out(np.vstack([p0, p1]), [th0, th0 + phi])
-    np.testing.assert_allclose(out, [[2 * R * math.sin(phi / 2), phi / 2]], atol=1e-14)
-    # a right turn has the negative sign
-    out = q_out(np.array([[0.0, 0.0], [0.1, -0.1]]), [0.0, 0.0])
-    np.testing.assert_allclose(out[0, 1], -math.pi / 4, atol=1e-15)
+    out = q_out(np.vstack([np.zeros(2), p1]), [th0, th0 + phi])
+    np.testing.assert_allclose(out, [[2 * R * math.sin(phi / 2), phi]], atol=1e-14)
+    # a right turn is negative; a left turn across the +-pi cut is still small and positive
+    np.testing.assert_allclose(q_out(np.zeros((2, 2)), [0.0, -0.25])[0, 1], -0.25, atol=1e-15)
+    np.testing.assert_allclose(q_out(np.zeros((2, 2)), [3.0, -3.0])[0, 1], 2 * math.pi - 6.0,
+                               atol=1e-14)
 
 
-def test_displacement_inverts_q_out():
-    rng = np.random.default_rng(3)
-    pos = np.cumsum(rng.normal(0, 0.1, (50, 2)), axis=0) + [4.0, -2.0]
-    heading = rng.uniform(-math.pi, math.pi, 50)  # headings unrelated to the motion
-    disp = displacement(heading[:-1], q_out(pos, heading))
-    np.testing.assert_allclose(disp, np.diff(pos, axis=0), atol=1e-14)
-    np.testing.assert_allclose(pos[0] + np.cumsum(disp, axis=0), pos[1:], atol=1e-12)
-    # hand value: 0.5 along heading pi/2 + delta_theta -pi/2 -> +x
-    np.testing.assert_allclose(displacement(math.pi / 2, [0.5, -math.pi / 2]), [[0.5, 0.0]],
+def test_chord_factor():
+    assert CHORD_FACTOR == {"unicycle": 0.5, "holonomic": 1.0}
+
+
+def test_displacement_hand_values():
+    # 0.5 with heading pi/2 and a heading change of -pi/2
+    np.testing.assert_allclose(displacement(math.pi / 2, [0.5, -math.pi / 2], "holonomic"),
+                               [[0.5, 0.0]], atol=1e-15)  # along the new heading (east)
+    np.testing.assert_allclose(displacement(math.pi / 2, [0.5, -math.pi / 2], "unicycle"),
+                               [[0.5 / math.sqrt(2), 0.5 / math.sqrt(2)]], atol=1e-15)  # chord
+    np.testing.assert_allclose(displacement([0.0, 1.0], [[0.2, 0.0], [0.3, 0.0]], "unicycle"),
+                               [[0.2, 0.0], [0.3 * math.cos(1.0), 0.3 * math.sin(1.0)]],
                                atol=1e-15)
+
+
+def test_displacement_inverts_q_out_holonomic():
+    """Headings that are the last period's motion direction: positions rebuilt exactly."""
+    rng = np.random.default_rng(3)
+    step = rng.normal(0, 0.1, (49, 2))
+    pos = np.vstack([[4.0, -2.0], [4.0, -2.0] + np.cumsum(step, axis=0)])
+    heading = np.concatenate([[0.7], np.arctan2(step[:, 1], step[:, 0])])  # first one arbitrary
+    disp = displacement(heading[:-1], q_out(pos, heading), "holonomic")
+    np.testing.assert_allclose(disp, step, atol=1e-14)
+    np.testing.assert_allclose(pos[0] + np.cumsum(disp, axis=0), pos[1:], atol=1e-12)
+
+
+def test_displacement_inverts_q_out_unicycle():
+    """A unicycle with (v, omega) held over each period drives circular arcs: rebuilt exactly."""
+    rng = np.random.default_rng(4)
+    n, period = 40, 0.1
+    v, w = rng.uniform(0.3, 0.6, n), rng.uniform(-1.0, 1.0, n)
+    pos, heading = np.zeros((n + 1, 2)), np.zeros(n + 1)
+    pos[0], heading[0] = [1.0, 2.0], 2.5
+    for k in range(n):  # exact arc integration
+        th, dth = heading[k], w[k] * period
+        pos[k + 1] = pos[k] + v[k] / w[k] * np.array([math.sin(th + dth) - math.sin(th),
+                                                      math.cos(th) - math.cos(th + dth)])
+        heading[k + 1] = th + dth
+    heading = wrap(heading)
+    out = q_out(pos, heading)
+    np.testing.assert_allclose(out[:, 1], w * period, atol=1e-13)
+    disp = displacement(heading[:-1], out, "unicycle")
+    np.testing.assert_allclose(pos[0] + np.cumsum(disp, axis=0), pos[1:], atol=1e-12)
+
+
+def wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 # ---- AvoidanceModel ----------------------------------------------------------------------------
@@ -215,8 +253,6 @@ def test_fit_errors(data):
         AvoidanceModel().save("never-written.npz")
 
 
-@pytest.mark.xfail(strict=True, reason="feature_map does not check the number of Q_in columns: "
-                   "5 columns raise IndexError, 7 are silently accepted")
 def test_q_in_wrong_width_is_a_value_error(model, data):
     q, y = data
     with pytest.raises(ValueError):
@@ -385,9 +421,6 @@ def test_compress_with_all_centres_is_exact_on_the_centres(model):
         assert np.max(np.abs(s(e.centres) - e(e.centres))) <= 1e-6 * span
 
 
-@pytest.mark.xfail(strict=True, reason="bug: compress(k >= n_support_vectors) refits the weights "
-                   "by least squares on an ill-conditioned kernel matrix (cond ~1e17) instead of "
-                   "keeping the exact expansion; off-sample error is ~1% of the output range")
 def test_compress_with_all_centres_equals_full_model(model, test_q):
     full = model.predict(test_q)
     small = model.compress(max(model.n_support_vectors))

@@ -220,35 +220,45 @@ def _go_to_goal_turn(pose):
     return wrap(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - pose[:, 2])
 
 
+CHORD = {"unicycle": 0.5, "holonomic": 1.0}  # the displacement's share of the heading change
+
+
+def _pick(kinematics, sur, sur_holonomic):
+    return sur if kinematics == "unicycle" else sur_holonomic
+
+
+@pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
 @pytest.mark.parametrize("where", ["beyond", "behind"])
-def test_outside_the_sector_goes_to_goal(sur, where):
+def test_outside_the_sector_goes_to_goal(sur, sur_holonomic, kinematics, where):
+    s, c = _pick(kinematics, sur, sur_holonomic), CHORD[kinematics]
     n = 200
     pose, vel = states(n, seed=60)
     d, b = (np.full(n, 3 * D), np.zeros(n)) if where == "beyond" else (np.full(n, 0.8 * D),
                                                                        np.full(n, np.pi))
     p_a = place(pose, d, b)
-    (g,) = run(sur.gate, pose, p_a)
+    (g,) = run(s.gate, pose, p_a)
     g = g.ravel()
     assert np.all(g < 1e-4)
-    (q,) = run(sur.q_out, pose, vel, p_a)
-    next_pose, next_vel = step(sur, pose, vel, p_a)
+    (q,) = run(s.q_out, pose, vel, p_a)
+    next_pose, next_vel = step(s, pose, vel, p_a)
     v = vel[:, 0]
     free = _go_to_goal_turn(pose)
     to_goal = np.asarray(GOAL) - pose[:, :2]
     target = pose[:, :2] + (v * T)[:, None] * to_goal / np.hypot(*to_goal.T)[:, None]
     err = np.hypot(*(next_pose[:, :2] - target).T)
     # |ds u(dir) - vT u(free)| <= |ds - vT| + vT |dir - free|, each a gate share of the model's
-    bound = g * (np.abs(q[:, 0] - v * T) + v * T * np.abs(q[:, 1] - free))
+    bound = g * (np.abs(q[:, 0] - v * T) + v * T * np.abs(c * q[:, 1] - free))
     assert np.all(err <= bound * (1 + 1e-6) + 1e-13)
+    assert np.all(err < 1e-4)
     # the heading turns toward the goal, at the current speed
     assert np.all(np.abs(next_pose[:, 2] - pose[:, 2] - free)
-                  <= g * np.abs(2.0 * q[:, 1] - free) + 1e-12)
+                  <= g * np.abs(q[:, 1] - free) + 1e-12)
     assert np.all(np.abs(next_vel[:, 0] - v) <= g * np.abs(q[:, 0] / T - v) + 1e-12)
 
 
-@pytest.mark.parametrize("kinematics, gain", [("unicycle", 2.0), ("holonomic", 1.0)])
-def test_inside_the_sector_follows_the_model(kinematics, gain, sur, sur_holonomic):
-    s = sur if kinematics == "unicycle" else sur_holonomic
+@pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
+def test_inside_the_sector_follows_the_model(kinematics, sur, sur_holonomic):
+    s, c = _pick(kinematics, sur, sur_holonomic), CHORD[kinematics]
     n = 200
     rng = np.random.default_rng(71)
     pose, vel = states(n, seed=70)
@@ -260,37 +270,43 @@ def test_inside_the_sector_follows_the_model(kinematics, gain, sur, sur_holonomi
     next_pose, next_vel = step(s, pose, vel, p_a)
     free = _go_to_goal_turn(pose)
     rest = 1 - g
-    # the heading turns by gain * delta_theta (2 for a unicycle's arc, 1 for a holonomic robot)
+    # the heading turns by delta_theta
     turn = next_pose[:, 2] - pose[:, 2]
-    assert np.all(np.abs(turn - gain * q[:, 1]) <= rest * np.abs(free - gain * q[:, 1]) + 1e-12)
-    # the victim moves delta_s along heading + delta_theta
+    assert np.all(np.abs(turn - q[:, 1]) <= rest * np.abs(free - q[:, 1]) + 1e-12)
+    # the victim moves delta_s along heading + c delta_theta (c = 1/2: a unicycle's arc chord)
     v = vel[:, 0]
-    target = pose[:, :2] + q[:, :1] * unit(pose[:, 2] + q[:, 1])
+    target = pose[:, :2] + q[:, :1] * unit(pose[:, 2] + c * q[:, 1])
     err = np.hypot(*(next_pose[:, :2] - target).T)
-    bound = rest * (np.abs(v * T - q[:, 0]) + np.abs(q[:, 0]) * np.abs(free - q[:, 1]))
+    bound = rest * (np.abs(v * T - q[:, 0]) + np.abs(q[:, 0]) * np.abs(free - c * q[:, 1]))
     assert np.all(err <= bound * (1 + 1e-6) + 1e-13)
     # the velocity state is the period's distance and turn over T, and the change of speed
     moved = np.hypot(*(next_pose[:, :2] - pose[:, :2]).T)
     np.testing.assert_allclose(next_vel[:, 0] * T, moved, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(next_vel[:, 1] * T, turn, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(next_vel[:, 2] * T, next_vel[:, 0] - v, rtol=1e-12, atol=1e-12)
-    if kinematics == "holonomic":  # the new heading is the direction it just moved in
-        step_dir = np.arctan2(*(next_pose[:, 1::-1] - pose[:, 1::-1]).T)
-        np.testing.assert_allclose(wrap(next_pose[:, 2] - step_dir), 0, atol=2 * np.max(rest))
+    moved_dir = np.arctan2(*(next_pose[:, 1::-1] - pose[:, 1::-1]).T)
+    if kinematics == "holonomic":  # the new heading is the direction it just moved in, exactly
+        np.testing.assert_allclose(wrap(next_pose[:, 2] - moved_dir), 0, atol=1e-12)
+    else:  # a unicycle moves along the chord: half its heading change (the go-to-goal share
+        # of the blend turns fully, hence the residual)
+        half = wrap(moved_dir - pose[:, 2] - turn / 2)
+        assert np.all(np.abs(half) <= rest * np.abs(free) / 2 + 1e-12)
 
 
-def test_step_at_a_hand_point(model, sur):
+@pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
+def test_step_at_a_hand_point(model, sur, sur_holonomic, kinematics):
     """One point by hand: victim at the origin facing +x, attacker 1 ahead."""
-    pose, vel, p_a = np.array([[0.0, 0.0, 0.0]]), np.array([[0.5, 0.0, 0.0]]), np.array([[1.0,
-                                                                                          0.0]])
+    s, c = _pick(kinematics, sur, sur_holonomic), CHORD[kinematics]
+    pose, vel = np.array([[0.0, 0.0, 0.0]]), np.array([[0.5, 0.0, 0.0]])
+    p_a = np.array([[1.0, 0.0]])
     q = model.predict(q_in(pose[:, :2], pose[:, 2], vel[:, :2], vel[:, 2], p_a, GOAL))[0]
     k = SHARPNESS / D
     g = sigmoid(k * (D - 1.0)) * sigmoid(k * np.sin(HI)) * sigmoid(k * np.sin(-LO))
     free = math.pi / 4  # goal (12, 12) seen from the origin
     ds = g * q[0] + (1 - g) * 0.5 * T
-    direction = g * q[1] + (1 - g) * free
-    turn = g * 2.0 * q[1] + (1 - g) * free
-    next_pose, next_vel = step(sur, pose, vel, p_a)
+    direction = c * g * q[1] + (1 - g) * free
+    turn = g * q[1] + (1 - g) * free
+    next_pose, next_vel = step(s, pose, vel, p_a)
     np.testing.assert_allclose(next_pose[0], [ds * math.cos(direction), ds * math.sin(direction),
                                               turn], atol=1e-8)
     np.testing.assert_allclose(next_vel[0], [ds / T, turn / T, (ds / T - 0.5) / T], atol=1e-7)

@@ -32,6 +32,8 @@ CHORD_FACTOR = {"unicycle": 0.5, "holonomic": 1.0}
 def feature_map(q_in: ArrayLike) -> NDArray[np.float64]:
     """Q_in (n, 6) -> features (n, 8): both angles through (sin, cos), so no branch cut."""
     q = np.atleast_2d(np.asarray(q_in, dtype=float))
+    if q.ndim != 2 or q.shape[1] != len(Q_IN):
+        raise ValueError(f"q_in: expected shape (n, {len(Q_IN)}), got {np.shape(q_in)}")
     return np.column_stack([
         np.sin(q[:, 0]), np.cos(q[:, 0]), q[:, 1], q[:, 2], q[:, 3], q[:, 4],
         np.sin(q[:, 5]), np.cos(q[:, 5]),

@@ -116,6 +116,9 @@ class AvoidanceModel:
         for e in self.expansions_:
             w = np.sqrt(e.scale)
             k = min(n_centres, len(e.coef))
+            if k == len(e.coef):  # every support vector is a centre: the expansion is exact
+                out.expansions_.append(e)
+                continue
             km = KMeans(k, n_init=4, random_state=random_state).fit(e.centres * w)
             centres = km.cluster_centers_ / w
             fit_points = np.vstack([e.centres, centres])
@@ -179,7 +182,7 @@ class AvoidanceModel:
                 meta = json.loads(str(data["metadata"]))
         except (OSError, ValueError, KeyError) as exc:
             raise InputError(f"model: cannot read {path} as a model file ({exc})") from None
-        if meta.get("format") != "mpcattack.AvoidanceModel":
+        if not isinstance(meta, dict) or meta.get("format") != "mpcattack.AvoidanceModel":
             raise InputError(f"model: {path} is not an mpcattack model file")
         if meta.get("format_version") != FORMAT_VERSION:
             raise InputError(

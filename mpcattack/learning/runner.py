@@ -61,7 +61,8 @@ def learn(
         bar.update(count - bar.n)
 
     planner = ExcitationPlanner(kinematics, n, seed=seed, on_sample=tick)
-    traj = Simulator(scenario, victim, planner, seed=seed, restart_at_goal=True).run(
+    arena = scenario if scenario.learning.with_obstacles else replace(scenario, obstacles=())
+    traj = Simulator(arena, victim, planner, seed=seed, restart_at_goal=True).run(
         max_steps=STEPS_PER_SAMPLE * n + 10 * scenario.timing.max_steps
     )
     bar.close()

@@ -74,6 +74,12 @@ class _Table:
             raise InputError(f"{self.name(key)}: must be {what} (got {value})")
         return value
 
+    def boolean(self, key: str, default=_REQUIRED) -> bool:
+        value = self.raw(key, default, "true or false")
+        if not isinstance(value, bool):
+            raise InputError(f"{self.name(key)}: must be true or false (got {value!r})")
+        return value
+
     def string(self, key: str, choices: tuple[str, ...] | None = None, default=_REQUIRED) -> str:
         what = "one of " + ", ".join(choices) if choices else "a string"
         value = self.raw(key, default, what)
@@ -248,6 +254,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.number("tracker_accel", gt=0, default=2.0 * v_max),
         t.number("tracker_yaw_accel", gt=0, default=2.0 * w_max),
         t.integer("score_folds", ge=2, le=20, default=5),
+        t.boolean("with_obstacles", default=False),
     )
     t.finish()
 

@@ -95,6 +95,7 @@ class LearningConfig:
     tracker_accel: float  # length/s^2, white-noise acceleration std of the attacker's tracker
     tracker_yaw_accel: float  # rad/s^2, white-noise yaw acceleration std (unicycle tracker)
     score_folds: int  # K of the K-fold out-of-fold predictions that score the model
+    with_obstacles: bool  # learn among the static obstacles (default: in the open, as the paper)
 
 
 @dataclass(frozen=True)
