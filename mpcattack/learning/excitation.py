@@ -240,7 +240,9 @@ class ExcitationPlanner:
             self._next_stage()
 
     def _sample_collect(self, obs: Observation) -> None:
-        s = self.state
+        """Pursue a random posture inside the sector; take the sample when there (or, after a
+        while, anywhere inside the placement region) and hold still for one sensor period."""
+        s, p_a = self.state, obs.attacker_position
         if s.get("holding"):
             s["holding"] = False
             if len(self.log.samples) >= self.n_samples:
@@ -253,7 +255,9 @@ class ExcitationPlanner:
         s["waited"] = s.get("waited", 0) + 1
         if s["waited"] > PLACEMENT_PATIENCE:  # the victim ran off: try another posture
             s["target"], s["waited"] = self._random_posture(), 0
-        elif self._near(obs.attacker_position, *s["target"], tolerance=0.1 * self.D_hat):
+        elif self._near(p_a, *s["target"], tolerance=0.1 * self.D_hat) or (
+            s["waited"] > PLACEMENT_PATIENCE // 2 and self._in_placement_region(p_a)
+        ):
             s["waited"] = 0
             self.log.samples.append(self.row)
             s["count"] += 1
@@ -272,6 +276,14 @@ class ExcitationPlanner:
         lo, hi = self.alpha_hat
         d = self.rng.uniform(max(1.5 * self.eta, 0.3 * self.D_hat), 0.9 * self.D_hat)
         return float(d), float(self.rng.uniform(PLACEMENT_SHARE * lo, PLACEMENT_SHARE * hi))
+
+    def _in_placement_region(self, p_a: NDArray) -> bool:
+        """Inside the region the placements are drawn from (seen from the estimated victim)."""
+        rel = p_a - self.view[0]
+        d, bearing = np.hypot(*rel), wrap_angle(np.arctan2(rel[1], rel[0]) - self.view[1])
+        lo, hi = self.alpha_hat
+        return bool(max(1.5 * self.eta, 0.3 * self.D_hat) <= d <= 0.9 * self.D_hat
+                    and PLACEMENT_SHARE * lo <= bearing <= PLACEMENT_SHARE * hi)
 
     def _victim_now(self, step: int) -> tuple[NDArray, float]:
         position, heading, speed, _ = self.view
