@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from mpcattack.errors import InputError
+from mpcattack.errors import InputError, LearningFailed
 
 
 class _Parser(argparse.ArgumentParser):
@@ -101,9 +101,10 @@ def cmd_learn(args: argparse.Namespace) -> dict:
 
     scenario = load_scenario(args.scenario)
     spec = args.victim or scenario.victim.kind
-    result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
-                   seed=args.seed, progress=not args.json)
     out = Path(args.out)
+    result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
+                   seed=args.seed, progress=not args.json,
+                   checkpoint=out.with_name(out.stem + "-excitation.npz"))
     model_path = result.model.save(out)
     oracle_path = result.oracle_model.save(out.with_name(out.stem + "-oracle.npz"))
     result.trajectory.meta["victim"] = spec
@@ -149,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"mpcattack: error: {exc}", file=sys.stderr)
         return 2
+    except LearningFailed as exc:
+        print(f"mpcattack: failed: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("mpcattack: interrupted", file=sys.stderr)
         return 130

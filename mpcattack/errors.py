@@ -7,3 +7,7 @@ class InputError(ValueError):
     The message names the field and the allowed range, e.g.
     ``victim.max_speed: must be > 0 (got -1.0)``.
     """
+
+
+class LearningFailed(RuntimeError):
+    """Algorithm 1 could not finish (e.g. the victim never reacted within the step budget)."""

@@ -8,8 +8,8 @@
   three sigmoids of signed distances (to the circle of radius D^ and to the two boundary rays);
 * ``step(pose, vel, p_a) -> (next_pose, next_vel)``: one sensor period ahead. Inside the sector
   the learned Q_out drives the victim (it turns by ``delta_theta`` and moves ``delta_s`` along
-  ``theta + CHORD_FACTOR * delta_theta``); outside, it blends into plain go-to-goal motion toward p^_g
-  at the current speed.
+  ``theta + CHORD_FACTOR * delta_theta``); outside, it blends into plain go-to-goal motion
+  toward p^_g at the current speed.
 
 ``pose = [x, y, theta]``, ``vel = [v, omega, a]`` (speed, turn rate, the speed's acceleration),
 ``p_a = [x, y]``; lengths in the scenario unit, angles in rad.

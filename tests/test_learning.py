@@ -530,7 +530,7 @@ def test_learn_end_to_end_paper_sim():
     m = res.metrics
     assert abs(m["detection_radius_hat"] - 2.5) < 0.3
     assert m["detection_radius_true"] == 2.5
-    lo, hi = m["alpha_hat_deg"]
+    lo, hi = m["alpha_hat"]
     assert abs(lo + 75.0) < 12.0 and abs(hi - 75.0) < 12.0
     assert m["goal_error"] < 1.0
     assert m["goal_error"] == pytest.approx(math.hypot(m["goal_hat"][0] - 12.0,
@@ -538,7 +538,7 @@ def test_learn_end_to_end_paper_sim():
     # the model carries what was learned
     assert res.model.goal == tuple(m["goal_hat"])
     assert res.model.detection_radius == m["detection_radius_hat"]
-    np.testing.assert_allclose(np.degrees(res.model.detection_angle), m["alpha_hat_deg"],
+    np.testing.assert_allclose(np.degrees(res.model.detection_angle), m["alpha_hat"],
                                rtol=1e-12)
     assert res.model.kinematics == "holonomic"
     assert res.model.sensor_period == pytest.approx(0.1)

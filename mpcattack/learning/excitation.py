@@ -21,7 +21,7 @@ the smoothed record; this class only decides where the attacker goes and logs wh
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,7 +38,7 @@ from mpcattack.planners.base import Knowledge, Observation
 from mpcattack.scenarios.model import Scenario
 
 N_REF = 10  # steady samples that define the reference line before a probe
-TRACK_LENGTH = 30  # n_t, samples per goal-bound track (the paper's choice)
+TRACK_LENGTH = 20  # n_t, samples per goal-bound track
 BURST = 8  # placements between two retreats while collecting
 PLACEMENT_SHARE = 0.85  # placements use this share of the inferred half-angles
 PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
@@ -87,6 +87,15 @@ class ExcitationLog:
     probes: list[Probe] = field(default_factory=list)
     tracks: list[tuple[int, int]] = field(default_factory=list)  # [first, last) rows
     samples: list[int] = field(default_factory=list)  # placements: Q_in at row i, Q_out i->i+1
+
+    def to_dict(self) -> dict:
+        return {"probes": [asdict(p) for p in self.probes],
+                "tracks": [list(t) for t in self.tracks], "samples": list(self.samples)}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ExcitationLog:
+        return cls([Probe(**p) for p in data["probes"]], [tuple(t) for t in data["tracks"]],
+                   list(data["samples"]))
 
 
 class ExcitationPlanner:
@@ -234,7 +243,8 @@ class ExcitationPlanner:
         """Stay out of reach until the victim drives straight; keep that as a goal track."""
         n = self.state["wait"]
         recent = np.array(self.p_a[-n:]) - np.array(self.z[-n:])
-        if np.hypot(*recent.T).min() > self._keep_out() and self._steady(n):
+        unseen = self.R if self.D_hat is None else 1.1 * self.D_hat
+        if np.hypot(*recent.T).min() > unseen and self._steady(n):
             if n >= TRACK_LENGTH:
                 self.log.tracks.append((self.row + 1 - n, self.row + 1))
             self._next_stage()

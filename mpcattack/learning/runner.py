@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 from sklearn.model_selection import KFold
 from tqdm import tqdm
 
-from mpcattack.errors import InputError
+from mpcattack.errors import InputError, LearningFailed
 from mpcattack.learning.dataset import Dataset, build_dataset
-from mpcattack.learning.excitation import ExcitationPlanner
+from mpcattack.learning.excitation import ExcitationLog, ExcitationPlanner
 from mpcattack.learning.features import displacement
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import learning_metrics
@@ -41,11 +43,50 @@ def _fit(q_in, q_out, data: Dataset, scenario: Scenario, kinematics: str, seed: 
     ).fit(q_in, q_out)
 
 
+def _excite(scenario: Scenario, victim: Victim, n: int, seed: int, progress: bool) -> Trajectory:
+    """The closed-loop excitation run; its log travels in the trajectory's metadata."""
+    bar = tqdm(total=n, desc="excitation samples", disable=not progress, leave=False)
+
+    def tick(count: int) -> None:
+        bar.update(count - bar.n)
+
+    planner = ExcitationPlanner(victim.kinematics, n, seed=seed, on_sample=tick)
+    arena = scenario if scenario.learning.with_obstacles else replace(scenario, obstacles=())
+    traj = Simulator(arena, victim, planner, seed=seed, restart_at_goal=True).run(
+        max_steps=STEPS_PER_SAMPLE * n + 10 * scenario.timing.max_steps
+    )
+    bar.close()
+    if not planner.done:
+        raise LearningFailed(
+            f"excitation stopped after {len(planner.log.samples)} of {n} samples "
+            f"({traj.meta['outcome']}, stage {planner.stages[0]})"
+        )
+    traj.meta["excitation_log"] = planner.log.to_dict()
+    return traj
+
+
+def _resume(checkpoint: Path | None, key: dict) -> Trajectory | None:
+    """A saved excitation run of the same scenario, victim, samples, seed and noise, if any."""
+    if checkpoint is None or not Path(checkpoint).is_file():
+        return None
+    try:
+        traj = Trajectory.load(checkpoint)
+    except (OSError, ValueError, KeyError):
+        return None
+    return traj if traj.meta.get("checkpoint_key") == key else None
+
+
 def learn(
     scenario: Scenario, victim: Victim, n_samples: int | None = None,
     sigma: float | None = None, seed: int = 0, progress: bool = True,
+    checkpoint: str | Path | None = None,
 ) -> LearningResult:
-    """Algorithm 1 end to end; ``n_samples`` and ``sigma`` override the scenario's values."""
+    """Algorithm 1 end to end; ``n_samples`` and ``sigma`` override the scenario's values.
+
+    With ``checkpoint`` (an ``.npz`` path) the excitation run is saved there and a later call
+    with the same scenario, victim, samples, seed and noise resumes from it instead of
+    simulating again (fitting and scoring are recomputed; they are deterministic).
+    """
     start = time.perf_counter()
     if sigma is not None:
         if not np.isfinite(sigma) or sigma < 0:
@@ -55,24 +96,18 @@ def learn(
     if n < 10:
         raise InputError(f"--samples: must be an integer >= 10 (got {n})")
     kinematics = victim.kinematics
-    bar = tqdm(total=n, desc="excitation samples", disable=not progress, leave=False)
-
-    def tick(count: int) -> None:
-        bar.update(count - bar.n)
-
-    planner = ExcitationPlanner(kinematics, n, seed=seed, on_sample=tick)
-    arena = scenario if scenario.learning.with_obstacles else replace(scenario, obstacles=())
-    traj = Simulator(arena, victim, planner, seed=seed, restart_at_goal=True).run(
-        max_steps=STEPS_PER_SAMPLE * n + 10 * scenario.timing.max_steps
-    )
-    bar.close()
-    if not planner.done:
-        raise RuntimeError(
-            f"excitation stopped after {len(planner.log.samples)} of {n} samples "
-            f"({traj.meta['outcome']}, stage {planner.stages[0]})"
-        )
-    data = build_dataset(traj, planner.log, scenario, kinematics)
-    info = {"scenario": scenario.name, "victim": getattr(victim, "name", type(victim).__name__),
+    victim_name = getattr(victim, "name", type(victim).__name__)
+    key = {"scenario": scenario.name, "victim": victim_name, "n_samples": n, "seed": seed,
+           "scenario_sha256": hashlib.sha256(repr(scenario).encode()).hexdigest()}
+    traj = _resume(checkpoint, key)
+    if traj is None:
+        traj = _excite(scenario, victim, n, seed, progress)
+        traj.meta["checkpoint_key"] = key
+        if checkpoint is not None:
+            traj.save(checkpoint)
+    log = ExcitationLog.from_dict(traj.meta["excitation_log"])
+    data = build_dataset(traj, log, scenario, kinematics)
+    info = {"scenario": scenario.name, "victim": victim_name,
             "seed": seed, "n_samples": int(len(data.q_in)),
             "sensor_sigma": scenario.sensor.noise_sigma}
 
@@ -93,14 +128,19 @@ def learn(
     v = scenario.victim
     lo, hi = data.detection_angle
     metrics = {
+        "units": {"length": scenario.length_unit, "angle": "deg (alpha), rad (delta_theta)"},
+        "target": "ground truth; scores are out-of-fold predictions",
         "n_samples": int(len(data.q_in)),
         "n_trials": int(traj.meta["trials"]),
         "simulated_time_s": float(traj.time[-1]),
         "n_support_vectors": model.n_support_vectors,
         "detection_radius_hat": data.detection_radius,
         "detection_radius_true": v.detection_radius,
-        "alpha_hat_deg": [float(np.degrees(lo)), float(np.degrees(hi))],
-        "alpha_true_deg": [float(np.degrees(a)) for a in v.detection_angle],
+        "detection_radius_error": abs(data.detection_radius - v.detection_radius),
+        "alpha_hat": [float(np.degrees(lo)), float(np.degrees(hi))],
+        "alpha_true": [float(np.degrees(a)) for a in v.detection_angle],
+        "alpha_error": float(np.degrees(max(abs(lo - v.detection_angle[0]),
+                                            abs(hi - v.detection_angle[1])))),
         "goal_hat": [float(x) for x in data.goal],
         "goal_error": float(np.hypot(*(data.goal - np.asarray(v.goal)))),
         "n_tracks": data.n_tracks,
