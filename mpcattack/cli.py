@@ -18,14 +18,21 @@ class _Parser(argparse.ArgumentParser):
         raise InputError(f"{self.prog.split()[-1]}: {message}")
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {value})")
-    return value
+def _at_least(kind: type, minimum: float):
+    """argparse type: a finite ``kind`` (int or float) >= ``minimum``, with a one-line error."""
+    what = f"{'an integer' if kind is int else 'a finite number'} >= {minimum:g}"
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what} (got {text!r})") from None
+        if not value >= minimum or value == float("inf"):
+            raise argparse.ArgumentTypeError(f"must be {what} (got {text})")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
 
 
 def _print(result: dict, as_json: bool) -> None:
@@ -69,30 +76,6 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     return result
 
 
-def _positive_int(flag: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= 10 (got {text!r})") from None
-        if value < 10:
-            raise argparse.ArgumentTypeError(f"must be an integer >= 10 (got {value})")
-        return value
-
-    parse.__name__ = flag
-    return parse
-
-
-def _sigma(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (got {text!r})") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (got {text})")
-    return value
-
-
 def cmd_learn(args: argparse.Namespace) -> dict:
     from mpcattack.learning.runner import learn
     from mpcattack.plotting import plot_run
@@ -125,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run the victim with the attacker idle")
     p.add_argument("scenario", help="preset name or path to a scenario TOML file")
     p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed (sensor noise)")
+    p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed (sensor noise)")
     p.add_argument("--out", help="output folder for trajectory.npz and run.png")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.set_defaults(func=cmd_simulate)
@@ -133,10 +116,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("learn", help="Algorithm 1: infer D, alpha, the goal and learn f^ (SVR)")
     p.add_argument("scenario", help="preset name or path to a scenario TOML file")
     p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
-    p.add_argument("--samples", type=_positive_int("--samples"),
+    p.add_argument("--samples", type=_at_least(int, 10),
                    help="excitation samples k_max (default: the scenario's learning.n_samples)")
-    p.add_argument("--sigma", type=_sigma, help="sensor noise per axis (default: the scenario's)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed")
+    p.add_argument("--sigma", type=_at_least(float, 0.0),
+                   help="sensor noise per axis (default: the scenario's)")
+    p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print the learning metrics as JSON")
     p.set_defaults(func=cmd_learn)

@@ -28,9 +28,9 @@ from mpcattack.learning.features import FEATURES, Q_OUT, feature_map
 
 FORMAT_VERSION = 1
 DEFAULT_GRID = {
-    "C": [0.3, 1.0, 3.0, 10.0, 30.0],
-    "epsilon": [0.02, 0.05, 0.1, 0.2],
-    "gamma": [0.03, 0.1, 0.3, 1.0],
+    "C": [1.0, 3.0, 10.0, 30.0, 100.0, 300.0],
+    "epsilon": [0.01, 0.02, 0.05, 0.1],
+    "gamma": [0.01, 0.03, 0.1, 0.3],
 }
 
 
