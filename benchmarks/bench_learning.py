@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # ---- 2. surrogate -------------------------------------------------------------------------
     models = [("full", model)]
-    build = {"full": 0.0}
+    build = {"full": float("nan")}
     for k in COMPRESSED:
         t0 = time.perf_counter()
         models.append((f"k={k}", model.compress(k, random_state=args.seed)))
@@ -201,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{'max':>13}{'rms':>13}{'max':>15}{'rms':>15}"
           f"{'d_s (' + unit + ')':>11}{'d_th (rad)':>11}")
     for name, n_c, b, step_us, pred_us, dmax, drms, true_rms in table:
-        print(f"  {name:<8}{n_c:>8}{b:>9.2f}{step_us:>9.1f}{pred_us:>9.1f}"
+        b_text = "-" if name == "full" else f"{b:.2f}"
+        print(f"  {name:<8}{n_c:>8}{b_text:>9}{step_us:>9.1f}{pred_us:>9.1f}"
               f"{dmax[0]:>13.2e}{drms[0]:>13.2e}{dmax[1]:>15.2e}{drms[1]:>15.2e}"
               f"{true_rms[0]:>11.4f}{true_rms[1]:>11.4f}")
     spread = rms(q_full - q_full.mean(axis=0))

@@ -313,7 +313,7 @@ class ExcitationPlanner:
         p_a, k = obs.attacker_position, obs.step
         p_v, heading = self._victim_now(k)
         keep_out = None
-        if self.mode in ("remote", "warmup"):
+        if self.mode == "remote":
             target, keep_out = self._relative_point(k, self.R, 0.0), 0.95 * self.R
         elif self.mode == "place":
             d, b = self.state["distance"], self.state["bearing"]
