@@ -51,7 +51,10 @@ def _features(pose, vel, p_a, goal):
     rhat = r / dist
     sin_dev, cos_dev = h[1] * g[0] - h[0] * g[1], ca.dot(h, g)
     sin_brg, cos_brg = rhat[1] * h[0] - rhat[0] * h[1], ca.dot(rhat, h)
-    x = ca.vertcat(sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg)
+    sin_goal_brg = sin_brg * cos_dev + cos_brg * sin_dev  # sin(phi_r + theta')
+    cos_goal_brg = cos_brg * cos_dev - sin_brg * sin_dev
+    x = ca.vertcat(sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg,
+                   sin_goal_brg, cos_goal_brg)
     return x, h, g, r, dist
 
 

@@ -73,18 +73,19 @@ def test_q():
 def test_names_follow_notation():
     assert Q_IN == ("theta_dev", "v1", "v2", "accel", "distance", "bearing")
     assert Q_OUT == ("delta_s", "delta_theta")
-    assert len(FEATURES) == 8
+    assert len(FEATURES) == 10
 
 
 def test_feature_map_hand_values():
     row = [0.5, 0.4, -0.2, 0.1, 1.5, -0.7]
-    expected = [math.sin(0.5), math.cos(0.5), 0.4, -0.2, 0.1, 1.5, math.sin(-0.7), math.cos(-0.7)]
+    expected = [math.sin(0.5), math.cos(0.5), 0.4, -0.2, 0.1, 1.5, math.sin(-0.7), math.cos(-0.7),
+                math.sin(-0.2), math.cos(-0.2)]  # bearing from the goal direction: -0.7 + 0.5
     np.testing.assert_allclose(feature_map(row), [expected], rtol=0, atol=1e-15)
     # +-pi are the same angle: no branch cut in the features
     a, b = feature_map([[math.pi, 0, 0, 0, 1, -math.pi]]), feature_map([[-math.pi, 0, 0, 0, 1,
                                                                           math.pi]])
     np.testing.assert_allclose(a, b, atol=1e-15)
-    assert feature_map(np.zeros((4, 6))).shape == (4, 8)
+    assert feature_map(np.zeros((4, 6))).shape == (4, 10)
 
 
 def test_q_in_hand_placed():

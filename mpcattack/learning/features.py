@@ -25,18 +25,20 @@ from mpcattack.geometry import wrap_angle
 Q_IN = ("theta_dev", "v1", "v2", "accel", "distance", "bearing")
 Q_OUT = ("delta_s", "delta_theta")
 FEATURES = ("sin_theta_dev", "cos_theta_dev", "v1", "v2", "accel", "distance",
-            "sin_bearing", "cos_bearing")
+            "sin_bearing", "cos_bearing", "sin_goal_bearing", "cos_goal_bearing")
 CHORD_FACTOR = {"unicycle": 0.5, "holonomic": 1.0}
 
 
 def feature_map(q_in: ArrayLike) -> NDArray[np.float64]:
-    """Q_in (n, 6) -> features (n, 8): both angles through (sin, cos), so no branch cut."""
+    """Q_in (n, 6) -> features (n, 10): the angles through (sin, cos), so no branch cut, plus
+    the attacker's bearing from the goal direction ``phi_r + theta'`` (which side of the line to
+    the goal the attacker is on: what an avoidance rule that keeps to its goal reacts to)."""
     q = np.atleast_2d(np.asarray(q_in, dtype=float))
     if q.ndim != 2 or q.shape[1] != len(Q_IN):
         raise ValueError(f"q_in: expected shape (n, {len(Q_IN)}), got {np.shape(q_in)}")
     return np.column_stack([
         np.sin(q[:, 0]), np.cos(q[:, 0]), q[:, 1], q[:, 2], q[:, 3], q[:, 4],
-        np.sin(q[:, 5]), np.cos(q[:, 5]),
+        np.sin(q[:, 5]), np.cos(q[:, 5]), np.sin(q[:, 5] + q[:, 0]), np.cos(q[:, 5] + q[:, 0]),
     ])
 
 

@@ -160,6 +160,7 @@ def _apf(t: _Table, v_max: float) -> APFConfig:
         vortex_gain=t.number("vortex_gain", ge=0, default=0.5),
         max_accel=t.number("max_accel", gt=0, default=4.0 * v_max),
         obstacle_rule=t.string("obstacle_rule", ("composite", "nearest"), default="composite"),
+        heading_rate=t.number("heading_rate", gt=0, le=100, default=3.0),
     )
     t.finish()
     return cfg

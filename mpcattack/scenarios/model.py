@@ -50,6 +50,7 @@ class APFConfig:
     vortex_gain: float  # dimensionless, tangential share of the repulsion
     max_accel: float  # length/s^2
     obstacle_rule: str  # "composite" (sum over obstacles) or "nearest"
+    heading_rate: float  # rad/s, how fast the sensor heading follows the motion direction
 
 
 @dataclass(frozen=True)

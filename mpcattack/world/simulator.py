@@ -138,12 +138,12 @@ class Simulator:
             x, y, th = unicycle_step([*state.position, state.heading], control, dt)
             return VictimState(np.array([x, y]), float(th), control)
         # A holonomic body needs no heading to move, but its sensor sector is aimed along the
-        # motion: the body turns towards the velocity direction at most max_yaw_rate, so the
-        # sector does not flick in and out around an obstacle at its edge.
+        # motion: the sensor turns towards the velocity direction at most apf.heading_rate, so
+        # the sector does not flick in and out around an obstacle at its edge.
         position = holonomic_step(state.position, control, dt)
         heading = state.heading
         if float(np.hypot(control[0], control[1])) > 1e-9:
             turn = wrap_angle(np.arctan2(control[1], control[0]) - heading)
-            limit = self.scenario.victim.max_yaw_rate * dt
+            limit = self.scenario.victim.apf.heading_rate * dt
             heading = float(wrap_angle(heading + np.clip(turn, -limit, limit)))
         return VictimState(position, heading, control)

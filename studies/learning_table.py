@@ -1,0 +1,81 @@
+"""Learning results beside the paper's: D^, alpha^, goal error, MDA and rmse_position.
+
+Runs Algorithm 1 (``mpcattack.learning.runner.learn``) for each case and seed, keeps each
+result as JSON in ``--out`` (a rerun skips what is there, so an interrupted study resumes),
+and prints a markdown table of medians (min-max over seeds) next to the paper's lab numbers.
+
+    python studies/learning_table.py --seeds 0 1 2 --jobs 2 --out runs/learning-table
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+CASES = [("paper-lab-shortest", "apf"), ("paper-sim", "dwa"), ("paper-sim", "apf")]
+PAPER = {  # the paper's lab learning result (Section VII-B); simulation has none
+    "paper-lab-shortest": {"detection_radius_error": 78.0, "goal_error": 73.0, "mda": 0.91,
+                           "rmse_position": 160.1},
+}
+COLUMNS = ["detection_radius_error", "alpha_error", "goal_error", "mda", "rmse_position",
+           "n_samples", "n_trials", "seconds"]
+
+
+def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
+    path = out / f"{scenario}-{victim}-s{seed}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    from mpcattack.learning.runner import learn
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+
+    metrics = learn(load_scenario(scenario), make_victim(victim), seed=seed,
+                    progress=False).metrics
+    result = {"scenario": scenario, "victim": victim, "seed": seed, **metrics}
+    path.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def table(results: list[dict]) -> str:
+    head = "| case | " + " | ".join(COLUMNS) + " |"
+    lines = [head, "|" + " --- |" * (len(COLUMNS) + 1)]
+    for scenario, victim in CASES:
+        rows = [r for r in results if r["scenario"] == scenario and r["victim"] == victim]
+        if not rows:
+            continue
+        cells = []
+        for c in COLUMNS:
+            v = np.array([r[c] for r in rows], dtype=float)
+            cells.append(f"{np.median(v):.3g} ({v.min():.3g}-{v.max():.3g})")
+        lines.append(f"| {scenario} {victim} (ours, {len(rows)} seeds) | " + " | ".join(cells)
+                     + " |")
+        if scenario in PAPER:
+            paper = [f"{PAPER[scenario][c]:g}" if c in PAPER[scenario] else "" for c in COLUMNS]
+            lines.append(f"| {scenario} (paper) | " + " | ".join(paper) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
+    parser.add_argument("--out", type=Path, default=Path("runs/learning-table"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    tasks = [(s, v, seed) for s, v in CASES for seed in args.seeds]
+    results = list(tqdm(
+        Parallel(n_jobs=args.jobs, return_as="generator")(
+            delayed(run_case)(s, v, seed, args.out) for s, v, seed in tasks),
+        total=len(tasks), desc="learning runs"))
+    text = table(results)
+    (args.out / "table.md").write_text(text + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
