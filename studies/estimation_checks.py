@@ -3,6 +3,7 @@
     python studies/estimation_checks.py
 """
 
+import importlib
 import sys
 from pathlib import Path
 
@@ -11,12 +12,8 @@ from scipy.stats import chi2
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "estimation")]  # the tests' own helpers
-import test_est_detection as td
-import test_est_goal as tg
-import test_est_kalman as tk
-import test_est_unicycle as tu
 
-from estimation import (
+from estimation import (  # noqa: E402
     ConstantVelocityKF,
     UnicycleUKF,
     detect_reaction_onset,
@@ -26,114 +23,255 @@ from estimation import (
 )
 
 DT, SIGMA = 0.1, 0.02
-# 1. KF / FD velocity RMSE (test setup, seed 1; and mean over 50 seeds)
-ratios = []
-for seed in [1] + list(range(100, 150)):
-    rng = np.random.default_rng(seed); n = 200
-    truth = np.zeros((n, 4)); truth[:, 2:] = [0.6 * np.cos(0.8), 0.6 * np.sin(0.8)]
+
+
+# 1. KF vs finite-difference velocity RMSE
+def _kf_fd_velocity_rmse(tk, seed, n=200):
+    """Velocity RMSE of the CV Kalman filter and of finite differences on a straight track."""
+    rng = np.random.default_rng(seed)
+    truth = np.zeros((n, 4))
+    truth[:, 2:] = [0.6 * np.cos(0.8), 0.6 * np.sin(0.8)]
     truth[:, :2] = np.arange(n)[:, None] * DT * truth[0, 2:]
     z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
     s, _ = ConstantVelocityKF(DT, SIGMA, q=1e-3).filter(z)
     fd = finite_difference(z, DT)
-    r_kf = tk.rmse(s[1:, 2:], truth[1:, 2:]); r_fd = tk.rmse(np.c_[fd.vx, fd.vy][1:], truth[1:, 2:])
-    ratios.append(r_kf / r_fd)
-    if seed == 1:
-        print(f"KF/FD velocity RMSE (test seed): {r_kf:.4f} / {r_fd:.4f} = {r_kf / r_fd:.3f}")
-print(f"KF/FD ratio over 50 other seeds: mean {np.mean(ratios[1:]):.3f}, max {np.max(ratios[1:]):.3f}")
+    r_kf = tk.rmse(s[1:, 2:], truth[1:, 2:])
+    r_fd = tk.rmse(np.c_[fd.vx, fd.vy][1:], truth[1:, 2:])
+    return r_kf, r_fd
 
-# 2. NEES
-runs, n, q = 200, 60, 0.05
-nees = np.zeros((runs, n))
-for seed in range(runs):
-    rng = np.random.default_rng(1000 + seed)
-    truth = tk.dwna_track(rng, n, q); z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
-    st, cv = ConstantVelocityKF(DT, SIGMA, q).filter(z)
-    e = st[1:] - truth[1:]
-    nees[seed, 1:] = np.einsum("ki,kij,kj->k", e, np.linalg.inv(cv[1:]), e)
-anees = nees[:, 1:].mean(axis=0)
-lo, hi = chi2.ppf([0.025, 0.975], runs * 4) / runs
-print(f"ANEES (200 runs, dim 4): time-mean {anees.mean():.3f}, range [{anees.min():.3f}, {anees.max():.3f}], "
-      f"band [{lo:.3f}, {hi:.3f}], steps inside {np.mean((anees >= lo) & (anees <= hi)):.2%}")
 
-# 3. gain
-for model in ("cv", "ca"):
-    kf = ConstantVelocityKF(DT, SIGMA, q=0.1, model=model)
+def check_kf_fd_test_seed(tk):
+    r_kf, r_fd = _kf_fd_velocity_rmse(tk, 1)
+    return f"KF/FD velocity RMSE (test seed): {r_kf:.4f} / {r_fd:.4f} = {r_kf / r_fd:.3f}"
+
+
+def check_kf_fd_other_seeds(tk):
+    ratios = []
+    for seed in range(100, 150):
+        r_kf, r_fd = _kf_fd_velocity_rmse(tk, seed)
+        ratios.append(r_kf / r_fd)
+    return f"KF/FD ratio over 50 other seeds: mean {np.mean(ratios):.3f}, max {np.max(ratios):.3f}"
+
+
+# 2. Averaged NEES vs the chi-square band
+def check_anees(tk, runs=200, n=60, q=0.05):
+    nees = np.zeros((runs, n))
+    for seed in range(runs):
+        rng = np.random.default_rng(1000 + seed)
+        truth = tk.dwna_track(rng, n, q)
+        z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
+        st, cv = ConstantVelocityKF(DT, SIGMA, q).filter(z)
+        e = st[1:] - truth[1:]
+        nees[seed, 1:] = np.einsum("ki,kij,kj->k", e, np.linalg.inv(cv[1:]), e)
+    anees = nees[:, 1:].mean(axis=0)
+    lo, hi = chi2.ppf([0.025, 0.975], runs * 4) / runs
+    inside = np.mean((anees >= lo) & (anees <= hi))
+    return (
+        f"ANEES ({runs} runs, dim 4): time-mean {anees.mean():.3f}, "
+        f"range [{anees.min():.3f}, {anees.max():.3f}], "
+        f"band [{lo:.3f}, {hi:.3f}], steps inside {inside:.2%}"
+    )
+
+
+# 3. Steady-state gain vs control.dlqe
+def check_steady_state_gain(model, q=0.1, steps=3000):
+    kf = ConstantVelocityKF(DT, SIGMA, q=q, model=model)
     kf.set_state(np.zeros(kf.dim_x), np.eye(kf.dim_x))
-    for _ in range(3000):
-        kf.predict(); kf.update(np.zeros(2))
-    print(f"steady-state gain |K_filter - K_dlqe|max ({model}): {np.abs(kf.gain - steady_state_gain(DT, SIGMA, 0.1, model=model)).max():.2e}")
+    for _ in range(steps):
+        kf.predict()
+        kf.update(np.zeros(2))
+    diff = np.abs(kf.gain - steady_state_gain(DT, SIGMA, q, model=model)).max()
+    return f"steady-state gain |K_filter - K_dlqe|max ({model}): {diff:.2e}"
 
-# 4. goal slopes
-n_ts = np.array([10, 20, 40, 80, 160, 320])
-e_t = np.array([tg.mean_error(nt, 3) for nt in n_ts])
-print("goal mean error vs n_t", dict(zip(n_ts.tolist(), np.round(e_t, 4).tolist())),
-      f"slope {np.polyfit(np.log(n_ts), np.log(e_t), 1)[0]:.3f}")
-n_zs = np.array([2, 4, 8, 16])
-e_z = np.array([tg.mean_error(30, nz, offset=10_000) for nz in n_zs])
-print("goal mean error vs n_z", dict(zip(n_zs.tolist(), np.round(e_z, 4).tolist())),
-      f"slope {np.polyfit(np.log(n_zs), np.log(e_z), 1)[0]:.3f}")
-g_nees = []
-for s in range(300):
-    est = estimate_goal(tg.straight_tracks(np.random.default_rng(20_000 + s), 30, 3))
-    d = est.position - tg.GOAL; g_nees.append(d @ np.linalg.solve(est.covariance, d))
-print(f"goal covariance NEES mean (2 dof expected 2): {np.mean(g_nees):.3f}")
-plain, robust = [], []
-for s in range(40):
-    rng = np.random.default_rng(30_000 + s); tracks = tg.straight_tracks(rng, 30, 3)
-    for t in tracks:
-        bad = rng.choice(30, 4, replace=False); t[bad] += rng.normal(0.0, 1.0, (4, 2))
-    plain.append(np.linalg.norm(estimate_goal(tracks).position - tg.GOAL))
-    robust.append(np.linalg.norm(estimate_goal(tracks, robust=True).position - tg.GOAL))
-print(f"goal with 13% outliers: median error plain {np.median(plain):.3f} m, Huber {np.median(robust):.3f} m")
 
-# 5. UKF heading
-worst = []
-for direction in (1.0, -1.0):
-    for seed in range(4):
-        rng = np.random.default_rng(seed); pos, heading, omega = tu.circle(500, direction=direction)
-        z = pos + rng.normal(0.0, 0.01, pos.shape)
-        st, _ = UnicycleUKF(DT, 0.01, 1e-3, 1e-3).filter(z)
-        err = np.degrees(tu.angle_error(st[100:, 2], heading[100:]))
-        worst.append(err.max())
-print(f"UKF heading error after 100 samples (sigma 1 cm, 8 runs): max {max(worst):.2f} deg, per run {np.round(worst, 2).tolist()}")
-w2 = []
-for seed in range(8):
-    rng = np.random.default_rng(seed); pos, heading, omega = tu.circle(500)
-    st, _ = UnicycleUKF(DT, 0.02, 1e-3, 1e-3).filter(pos + rng.normal(0.0, 0.02, pos.shape))
-    w2.append(np.degrees(tu.angle_error(st[100:, 2], heading[100:])).max())
-print(f"UKF heading error at paper noise 2 cm (8 runs): max {max(w2):.2f} deg, mean of maxima {np.mean(w2):.2f}")
+# 4. Goal estimate: error slopes, covariance NEES, Huber vs plain with outliers
+def _error_table(sizes, errors):
+    return dict(zip(sizes.tolist(), np.round(errors, 4).tolist(), strict=True))
 
-# 6. smoother vs filter
-rng = np.random.default_rng(7); truth = tk.dwna_track(rng, 300, q=0.05)
-z = truth[:, :2] + rng.normal(0.0, SIGMA, (300, 2)); kf = ConstantVelocityKF(DT, SIGMA, q=0.05)
-f, _ = kf.filter(z); s, _ = kf.smooth(z)
-print(f"KF position RMSE filter {tk.rmse(f[1:, :2], truth[1:, :2]):.4f} smoother {tk.rmse(s[1:, :2], truth[1:, :2]):.4f}; "
-      f"velocity filter {tk.rmse(f[1:, 2:], truth[1:, 2:]):.4f} smoother {tk.rmse(s[1:, 2:], truth[1:, 2:]):.4f}")
-rng = np.random.default_rng(21); pos, heading, _ = tu.circle(400); z = pos + rng.normal(0.0, 0.02, pos.shape)
-u = UnicycleUKF(DT, 0.02, 1e-2, 1e-2); f, _ = u.filter(z); s, _ = u.smooth(z)
-rm = lambda a: np.sqrt(np.mean(np.sum((a[50:, :2] - pos[50:]) ** 2, axis=1)))
-hd = lambda a: np.degrees(np.sqrt(np.mean(tu.angle_error(a[50:, 2], heading[50:]) ** 2)))
-print(f"UKF position RMSE filter {rm(f):.4f} smoother {rm(s):.4f}; heading RMSE filter {hd(f):.2f} deg smoother {hd(s):.2f} deg")
 
-# 7. dropped samples
-rng = np.random.default_rng(3); n = 400; truth = tk.dwna_track(rng, n, q=0.05)
-z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2)); drop = np.zeros(n, dtype=bool); drop[2 + rng.choice(n - 2, n // 5, replace=False)] = True; z[drop] = np.nan
-st, _ = ConstantVelocityKF(DT, SIGMA, q=0.05).filter(z)
-print(f"KF with {drop.mean():.0%} dropped: position RMSE {tk.rmse(st[1:, :2], truth[1:, :2]):.4f}, velocity RMSE {tk.rmse(st[1:, 2:], truth[1:, 2:]):.4f}")
+def _log_slope(sizes, errors):
+    return np.polyfit(np.log(sizes), np.log(errors), 1)[0]
 
-# 8. detection
-pv, pa, k0 = td.head_on_record(); off = []
-for seed in range(40):
-    rng = np.random.default_rng(seed); off.append(detect_reaction_onset(pv + rng.normal(0, 0.005, pv.shape), 0.005) - k0)
-print("sudden-turn onset offsets (sigma 5 mm, 40 seeds):", np.unique(off, return_counts=True))
-off = []
-for seed in range(30):
-    rng = np.random.default_rng(100 + seed); pv, pa, k0 = td.head_on_record(omega=1.0)
-    off.append(detect_reaction_onset(pv + rng.normal(0, 0.02, pv.shape), 0.02) - k0)
-print("1 rad/s turn onset offsets (paper noise 2 cm, 30 seeds):", np.unique(off, return_counts=True))
-hits = [0, 0]
-for seed in range(1000):
-    rng = np.random.default_rng(50_000 + seed); a = rng.uniform(-np.pi, np.pi); sg = rng.choice([0.005, 0.02])
-    p = np.outer(np.arange(200) * 0.06, [np.cos(a), np.sin(a)]) + rng.normal(0.0, sg, (200, 2))
-    hits[0] += detect_reaction_onset(p, sg) is not None; hits[1] += detect_reaction_onset(p, None) is not None
-print(f"false onsets in 1000 noise-only records of 200 samples: sigma known {hits[0]}, sigma estimated {hits[1]}")
+
+def check_goal_slope_n_t(tg):
+    n_ts = np.array([10, 20, 40, 80, 160, 320])
+    e_t = np.array([tg.mean_error(nt, 3) for nt in n_ts])
+    return f"goal mean error vs n_t {_error_table(n_ts, e_t)} slope {_log_slope(n_ts, e_t):.3f}"
+
+
+def check_goal_slope_n_z(tg):
+    n_zs = np.array([2, 4, 8, 16])
+    e_z = np.array([tg.mean_error(30, nz, offset=10_000) for nz in n_zs])
+    return f"goal mean error vs n_z {_error_table(n_zs, e_z)} slope {_log_slope(n_zs, e_z):.3f}"
+
+
+def check_goal_nees(tg, runs=300):
+    g_nees = []
+    for s in range(runs):
+        est = estimate_goal(tg.straight_tracks(np.random.default_rng(20_000 + s), 30, 3))
+        d = est.position - tg.GOAL
+        g_nees.append(d @ np.linalg.solve(est.covariance, d))
+    return f"goal covariance NEES mean (2 dof expected 2): {np.mean(g_nees):.3f}"
+
+
+def check_goal_outliers(tg, runs=40):
+    plain, robust = [], []
+    for s in range(runs):
+        rng = np.random.default_rng(30_000 + s)
+        tracks = tg.straight_tracks(rng, 30, 3)
+        for t in tracks:
+            bad = rng.choice(30, 4, replace=False)
+            t[bad] += rng.normal(0.0, 1.0, (4, 2))
+        plain.append(np.linalg.norm(estimate_goal(tracks).position - tg.GOAL))
+        robust.append(np.linalg.norm(estimate_goal(tracks, robust=True).position - tg.GOAL))
+    return (
+        f"goal with 13% outliers: median error plain {np.median(plain):.3f} m, "
+        f"Huber {np.median(robust):.3f} m"
+    )
+
+
+# 5. UKF heading error on a circle
+def _ukf_max_heading_error(tu, seed, sigma, direction=1.0):
+    """Largest heading error (deg) after the first 100 samples of a 500-sample circle."""
+    rng = np.random.default_rng(seed)
+    pos, heading, _ = tu.circle(500, direction=direction)
+    z = pos + rng.normal(0.0, sigma, pos.shape)
+    st, _ = UnicycleUKF(DT, sigma, 1e-3, 1e-3).filter(z)
+    return np.degrees(tu.angle_error(st[100:, 2], heading[100:])).max()
+
+
+def check_ukf_heading_1cm(tu):
+    worst = [
+        _ukf_max_heading_error(tu, seed, 0.01, direction)
+        for direction in (1.0, -1.0)
+        for seed in range(4)
+    ]
+    return (
+        f"UKF heading error after 100 samples (sigma 1 cm, 8 runs): max {max(worst):.2f} deg, "
+        f"per run {np.round(worst, 2).tolist()}"
+    )
+
+
+def check_ukf_heading_2cm(tu):
+    worst = [_ukf_max_heading_error(tu, seed, 0.02) for seed in range(8)]
+    return (
+        f"UKF heading error at paper noise 2 cm (8 runs): max {max(worst):.2f} deg, "
+        f"mean of maxima {np.mean(worst):.2f}"
+    )
+
+
+# 6. Smoother vs filter RMSE
+def check_kf_smoother(tk, n=300, q=0.05):
+    rng = np.random.default_rng(7)
+    truth = tk.dwna_track(rng, n, q=q)
+    z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
+    kf = ConstantVelocityKF(DT, SIGMA, q=q)
+    f, _ = kf.filter(z)
+    s, _ = kf.smooth(z)
+    return (
+        f"KF position RMSE filter {tk.rmse(f[1:, :2], truth[1:, :2]):.4f} "
+        f"smoother {tk.rmse(s[1:, :2], truth[1:, :2]):.4f}; "
+        f"velocity filter {tk.rmse(f[1:, 2:], truth[1:, 2:]):.4f} "
+        f"smoother {tk.rmse(s[1:, 2:], truth[1:, 2:]):.4f}"
+    )
+
+
+def check_ukf_smoother(tu, n=400, sigma=0.02, skip=50):
+    rng = np.random.default_rng(21)
+    pos, heading, _ = tu.circle(n)
+    z = pos + rng.normal(0.0, sigma, pos.shape)
+    ukf = UnicycleUKF(DT, sigma, 1e-2, 1e-2)
+    f, _ = ukf.filter(z)
+    s, _ = ukf.smooth(z)
+
+    def pos_rmse(a):
+        return np.sqrt(np.mean(np.sum((a[skip:, :2] - pos[skip:]) ** 2, axis=1)))
+
+    def heading_rmse(a):
+        return np.degrees(np.sqrt(np.mean(tu.angle_error(a[skip:, 2], heading[skip:]) ** 2)))
+
+    return (
+        f"UKF position RMSE filter {pos_rmse(f):.4f} smoother {pos_rmse(s):.4f}; "
+        f"heading RMSE filter {heading_rmse(f):.2f} deg smoother {heading_rmse(s):.2f} deg"
+    )
+
+
+# 7. 20% dropped samples
+def check_dropped_samples(tk, n=400, q=0.05):
+    rng = np.random.default_rng(3)
+    truth = tk.dwna_track(rng, n, q=q)
+    z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
+    drop = np.zeros(n, dtype=bool)
+    drop[2 + rng.choice(n - 2, n // 5, replace=False)] = True
+    z[drop] = np.nan
+    st, _ = ConstantVelocityKF(DT, SIGMA, q=q).filter(z)
+    return (
+        f"KF with {drop.mean():.0%} dropped: "
+        f"position RMSE {tk.rmse(st[1:, :2], truth[1:, :2]):.4f}, "
+        f"velocity RMSE {tk.rmse(st[1:, 2:], truth[1:, 2:]):.4f}"
+    )
+
+
+# 8. Reaction-onset offsets and false onsets
+def _onset_offsets(pv, k0, sigma, seeds):
+    offsets = []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        offsets.append(detect_reaction_onset(pv + rng.normal(0, sigma, pv.shape), sigma) - k0)
+    return np.unique(offsets, return_counts=True)
+
+
+def check_onset_sudden_turn(td):
+    pv, _, k0 = td.head_on_record()
+    counts = _onset_offsets(pv, k0, 0.005, range(40))
+    return f"sudden-turn onset offsets (sigma 5 mm, 40 seeds): {counts}"
+
+
+def check_onset_gradual_turn(td):
+    pv, _, k0 = td.head_on_record(omega=1.0)
+    counts = _onset_offsets(pv, k0, 0.02, range(100, 130))
+    return f"1 rad/s turn onset offsets (paper noise 2 cm, 30 seeds): {counts}"
+
+
+def check_false_onsets(records=1000, n=200):
+    known = estimated = 0
+    for seed in range(records):
+        rng = np.random.default_rng(50_000 + seed)
+        a = rng.uniform(-np.pi, np.pi)
+        sigma = rng.choice([0.005, 0.02])
+        p = np.outer(np.arange(n) * 0.06, [np.cos(a), np.sin(a)]) + rng.normal(0.0, sigma, (n, 2))
+        known += detect_reaction_onset(p, sigma) is not None
+        estimated += detect_reaction_onset(p, None) is not None
+    return (
+        f"false onsets in {records} noise-only records of {n} samples: "
+        f"sigma known {known}, sigma estimated {estimated}"
+    )
+
+
+def main():
+    td = importlib.import_module("test_est_detection")
+    tg = importlib.import_module("test_est_goal")
+    tk = importlib.import_module("test_est_kalman")
+    tu = importlib.import_module("test_est_unicycle")
+
+    print(check_kf_fd_test_seed(tk))
+    print(check_kf_fd_other_seeds(tk))
+    print(check_anees(tk))
+    print(check_steady_state_gain("cv"))
+    print(check_steady_state_gain("ca"))
+    print(check_goal_slope_n_t(tg))
+    print(check_goal_slope_n_z(tg))
+    print(check_goal_nees(tg))
+    print(check_goal_outliers(tg))
+    print(check_ukf_heading_1cm(tu))
+    print(check_ukf_heading_2cm(tu))
+    print(check_kf_smoother(tk))
+    print(check_ukf_smoother(tu))
+    print(check_dropped_samples(tk))
+    print(check_onset_sudden_turn(td))
+    print(check_onset_gradual_turn(td))
+    print(check_false_onsets())
+
+
+if __name__ == "__main__":
+    main()
