@@ -43,6 +43,7 @@ BURST = 8  # placements between two retreats while collecting
 PLACEMENT_SHARE = 0.85  # placements use this share of the inferred half-angles
 PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
 SWEEP_START = np.radians(100.0)  # sweeps start just outside any sector of half-angle <= 90 deg
+STRAIGHTNESS = 1.3  # rms scatter across a straight track, in sensor stds (chi2 99.7% for n=20)
 
 
 def make_tracker(kinematics: str, scenario: Scenario):
@@ -127,6 +128,7 @@ class ExcitationPlanner:
         self.D_hat: float | None = None
         self.alpha_hat: list[float | None] = [None, None]  # low, high (rad)
         self.view = None  # (position, heading, speed, heading std) at the last sample
+        self.headings: list[tuple[float, float]] = []  # (heading, std) per row of this trial
         self.last_sample_step = 0
         self._enter("warmup")
 
@@ -149,7 +151,7 @@ class ExcitationPlanner:
         if obs.trial != self.trial:  # the victim was put back at its start: a new trial
             self.trial, self.trial_start = obs.trial, self.row
             self.tracker.reset()
-            self.view = None
+            self.view, self.headings = None, []
             if self.mode == "probe":
                 self.log.probes.pop()
             self._enter("warmup")
@@ -158,20 +160,30 @@ class ExcitationPlanner:
         if not self.tracker.initialized:
             return
         self.view = track_view(self.kinematics, self.tracker.x, self.tracker.P)
+        self.headings.append((self.view[1], self.view[3]))
         getattr(self, f"_sample_{self.mode}")(obs)
 
     def _enter(self, mode: str, **state) -> None:
         self.mode, self.state = mode, state
 
     def _steady(self, n: int = 2 * N_REF) -> bool:
-        """The victim drove straight over the last ``n`` samples of this trial."""
-        if self.row - self.trial_start + 1 < n:
+        """The victim drove straight over the last ``n`` samples of this trial: no reaction
+        onset, the points scatter about their total-least-squares line no more than the sensor
+        noise does, and the tracked heading turned by less than 3 of its stds (a slow, steady
+        turn has no onset and bends a short line too little to see)."""
+        if self.row - self.trial_start + 1 < n or len(self.headings) < n:
             return False
+        z = np.array(self.z[-n:])
         try:
-            onset = detect_reaction_onset(np.array(self.z[-n:]), self.sigma, n_ref=N_REF)
+            onset = detect_reaction_onset(z, self.sigma, n_ref=N_REF)
         except ValueError:  # not moving: no heading to speak of
             return False
-        return onset is None
+        centred = z - z.mean(axis=0)
+        across = np.sqrt(np.linalg.eigvalsh(centred.T @ centred)[0] / (n - 2))
+        headings = np.array(self.headings[-n:])
+        turned = np.ptp(np.unwrap(headings[:, 0]))
+        return (onset is None and across <= STRAIGHTNESS * self.sigma
+                and turned <= max(3.0 * headings[:, 1].mean(), np.radians(3.0)))
 
     def _sample_warmup(self, obs: Observation) -> None:
         if self._steady():

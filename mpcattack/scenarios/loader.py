@@ -142,6 +142,7 @@ def _dwa(t: _Table, v_max: float, w_max: float, radius: float) -> DWAConfig:
         max_yaw_accel=t.number("max_yaw_accel_rad", gt=0, default=2.0 * w_max),
         predict_time=(horizon := t.number("predict_time", gt=0, le=60, default=2.0)),
         rollout_step=t.number("rollout_step", gt=0, le=horizon, default=horizon / 20),
+        heading_time=t.number("heading_time", gt=0, le=horizon, default=min(1.0, horizon)),
         v_samples=t.integer("v_samples", ge=2, le=200, default=9),
         omega_samples=t.integer("omega_samples", ge=3, le=400, default=21),
         heading_weight=t.number("heading_weight", ge=0, default=0.4),

@@ -35,6 +35,7 @@ class DWAConfig:
     max_yaw_accel: float  # rad/s^2
     predict_time: float  # s, rollout length
     rollout_step: float  # s, time step of the rollouts
+    heading_time: float  # s, the heading-to-goal term is scored this far into the rollout
     v_samples: int  # grid points over the speed window
     omega_samples: int  # grid points over the yaw-rate window
     heading_weight: float

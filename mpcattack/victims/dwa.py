@@ -23,6 +23,10 @@ class DWAVictim:
         self.goal = np.asarray(config.goal, dtype=float)
         self.step_dt = self.params.rollout_step  # the victim plans on a coarser clock
         self.n_roll = max(1, int(round(self.params.predict_time / self.step_dt)))
+        # the heading is scored this far into the rollout: scored at the end of a long rollout
+        # a circle whose end happens to face the goal wins, and the victim loops
+        n_heading = int(round(self.params.heading_time / self.step_dt))
+        self.n_heading = min(self.n_roll, max(1, n_heading))
         self._steps = np.arange(self.n_roll, dtype=float) * self.step_dt  # rollout step times
         self._rows: dict[int, NDArray[np.intp]] = {}  # n_w -> yaw-rate index of each candidate
 
@@ -62,10 +66,10 @@ class DWAVictim:
         # the goal the end heading means nothing; scoring every such rollout 1.0 made argmax take
         # the first, most clockwise one, so the victim veered off its goal line near the goal)
         tol = c.goal_tolerance
-        j = np.full(len(v), n_roll - 1)
+        j = np.full(len(v), self.n_heading - 1)
         if ((np.abs(to_goal_x) <= tol) & (np.abs(to_goal_y) <= tol)).any():  # hypot >= max(|.|)
             reached = np.hypot(to_goal_x, to_goal_y) <= tol
-            j = np.where(reached.any(axis=1), reached.argmax(axis=1), j)
+            j = np.where(reached.any(axis=1), np.minimum(reached.argmax(axis=1), j), j)
         i = np.arange(len(v))
         heading_err = np.abs(
             wrap_angle(
