@@ -30,13 +30,17 @@ def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
     path = out / f"{scenario}-{victim}-s{seed}.json"
     if path.is_file():
         return json.loads(path.read_text())
+    from mpcattack.errors import LearningFailed
     from mpcattack.learning.runner import learn
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
-    metrics = learn(load_scenario(scenario), make_victim(victim), seed=seed,
-                    progress=False).metrics
-    result = {"scenario": scenario, "victim": victim, "seed": seed, **metrics}
+    result = {"scenario": scenario, "victim": victim, "seed": seed}
+    try:
+        result.update(learn(load_scenario(scenario), make_victim(victim), seed=seed,
+                            progress=False).metrics)
+    except LearningFailed as exc:  # kept and counted, not fatal to the study
+        result["failed"] = str(exc)
     path.write_text(json.dumps(result, indent=1))
     return result
 
@@ -45,15 +49,17 @@ def table(results: list[dict]) -> str:
     head = "| case | " + " | ".join(COLUMNS) + " |"
     lines = [head, "|" + " --- |" * (len(COLUMNS) + 1)]
     for scenario, victim in CASES:
-        rows = [r for r in results if r["scenario"] == scenario and r["victim"] == victim]
+        runs = [r for r in results if r["scenario"] == scenario and r["victim"] == victim]
+        rows = [r for r in runs if "failed" not in r]
         if not rows:
             continue
         cells = []
         for c in COLUMNS:
             v = np.array([r[c] for r in rows], dtype=float)
             cells.append(f"{np.median(v):.3g} ({v.min():.3g}-{v.max():.3g})")
-        lines.append(f"| {scenario} {victim} (ours, {len(rows)} seeds) | " + " | ".join(cells)
-                     + " |")
+        failed = len(runs) - len(rows)
+        label = f"{len(rows)} seeds" + (f", {failed} failed" if failed else "")
+        lines.append(f"| {scenario} {victim} (ours, {label}) | " + " | ".join(cells) + " |")
         if scenario in PAPER:
             paper = [f"{PAPER[scenario][c]:g}" if c in PAPER[scenario] else "" for c in COLUMNS]
             lines.append(f"| {scenario} (paper) | " + " | ".join(paper) + " |")

@@ -91,10 +91,15 @@ class DWAVictim:
             w0, dw = float(state.control[1]), p.max_yaw_accel * dt  # as the yaw limit allows
             return np.array([max(0.0, float(state.control[0]) - p.max_accel * dt),
                              w0 - min(max(w0, -dw), dw)])
+        # speed: full speed, slowing inside a few turning radii of the goal (at full speed the
+        # tightest circle can orbit a goal it never reaches)
+        goal_dist = float(np.hypot(*(self.goal - state.position)))
+        slow_radius = 2.0 * c.max_speed / c.max_yaw_rate
+        v_goal = c.max_speed * min(1.0, goal_dist / slow_radius)
         score = (
             p.heading_weight * heading_score
             + p.clearance_weight * clearance / p.clearance_cap
-            + p.speed_weight * v / c.max_speed
+            + p.speed_weight * (1.0 - np.abs(v - v_goal) / c.max_speed)
         )
         best = int(np.argmax(np.where(admissible, score, -np.inf)))
         return np.array([v[best], w[best]])
