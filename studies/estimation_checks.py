@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import chi2
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "estimation")]  # the tests' own helpers
@@ -54,17 +53,8 @@ def check_kf_fd_other_seeds(tk):
 
 
 # 2. Averaged NEES vs the chi-square band
-def check_anees(tk, runs=200, n=60, q=0.05):
-    nees = np.zeros((runs, n))
-    for seed in range(runs):
-        rng = np.random.default_rng(1000 + seed)
-        truth = tk.dwna_track(rng, n, q)
-        z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
-        st, cv = ConstantVelocityKF(DT, SIGMA, q).filter(z)
-        e = st[1:] - truth[1:]
-        nees[seed, 1:] = np.einsum("ki,kij,kj->k", e, np.linalg.inv(cv[1:]), e)
-    anees = nees[:, 1:].mean(axis=0)
-    lo, hi = chi2.ppf([0.025, 0.975], runs * 4) / runs
+def check_anees(tk, runs=200):
+    anees, lo, hi = tk.averaged_nees(runs)
     inside = np.mean((anees >= lo) & (anees <= hi))
     return (
         f"ANEES ({runs} runs, dim 4): time-mean {anees.mean():.3f}, "

@@ -40,8 +40,8 @@ def test_velocity_rmse_beats_finite_differences():
     assert rmse_kf <= rmse_fd / 3.0, (rmse_kf, rmse_fd)
 
 
-def test_average_nees_inside_95_band():
-    runs, n, q = 200, 60, 0.05
+def averaged_nees(runs: int = 200, n: int = 60, q: float = 0.05):
+    """Per-step NEES of the CV filter averaged over ``runs`` seeded tracks, and the 95% band."""
     nees = np.zeros((runs, n))
     for seed in range(runs):
         rng = np.random.default_rng(1000 + seed)
@@ -50,8 +50,12 @@ def test_average_nees_inside_95_band():
         states, covs = ConstantVelocityKF(DT, SIGMA, q).filter(z)
         err = states[1:] - truth[1:]
         nees[seed, 1:] = np.einsum("ki,kij,kj->k", err, np.linalg.inv(covs[1:]), err)
-    anees = nees[:, 1:].mean(axis=0)
     low, high = chi2.ppf([0.025, 0.975], runs * 4) / runs
+    return nees[:, 1:].mean(axis=0), low, high
+
+
+def test_average_nees_inside_95_band():
+    anees, low, high = averaged_nees()
     inside = np.mean((anees >= low) & (anees <= high))
     assert inside >= 0.85, (inside, anees.min(), anees.max(), low, high)
     assert low <= anees.mean() <= high
