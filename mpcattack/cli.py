@@ -1,4 +1,4 @@
-"""``mpcattack`` command line: scenarios, simulate, learn (and, as it lands, attack).
+"""``mpcattack`` command line: scenarios, simulate, learn, attack.
 
 Bad input prints one line ``mpcattack: error: <field>: <problem>`` to stderr and exits 2.
 """
@@ -97,6 +97,50 @@ def cmd_learn(args: argparse.Namespace) -> dict:
             "model": str(model_path), "oracle_model": str(oracle_path), "figure": str(figure)}
 
 
+def cmd_attack(args: argparse.Namespace) -> dict:
+    from mpcattack.experiment import knowledge_from, oracle_path, parse_trap, run_attack
+    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.plotting import plot_attack
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+
+    scenario = load_scenario(args.scenario)
+    trap = parse_trap(args.trap, scenario)
+    spec = args.victim or scenario.victim.kind
+    victim = make_victim(spec)
+    out = Path(args.out or f"runs/attack-{scenario.name}-{Path(spec).name}-{args.planner}"
+                           f"-s{args.seed}")
+    if args.model is None and not args.learn:
+        raise InputError("--model: give a model file or --learn")
+    if args.learn:
+        model_path = out / "model.npz"
+        cmd_learn(argparse.Namespace(scenario=args.scenario, victim=spec, samples=None,
+                                     sigma=None, seed=args.seed, out=str(model_path),
+                                     json=True))
+    else:
+        model_path = Path(args.model)
+    if args.oracle:
+        model_path = oracle_path(model_path)
+        if not model_path.is_file():
+            raise InputError(f"--oracle: no oracle model {model_path} next to the model")
+    model = AvoidanceModel.load(model_path)
+    knowledge = knowledge_from(model, scenario, oracle=args.oracle)
+    result = run_attack(scenario, victim, args.planner, knowledge, trap, seed=args.seed,
+                        planner_options=_planner_options(args))
+    result.trajectory.meta["victim"] = spec
+    metrics = {**result.metrics, "victim": spec, "model": str(model_path),
+               "trajectory": str(result.trajectory.save(out / "trajectory.npz"))}
+    metrics["figure"] = str(plot_attack(result.trajectory, scenario, metrics, out / "attack.png"))
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
+
+
+def _planner_options(args: argparse.Namespace) -> dict:
+    """Options the chosen planner takes from the command line (only those given)."""
+    return {k: v for k, v in {"solver": args.solver, "horizon": args.horizon}.items()
+            if v is not None}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mpcattack", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -124,12 +168,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print the learning metrics as JSON")
     p.set_defaults(func=cmd_learn)
+
+    from mpcattack.planners import PLANNERS
+
+    p = sub.add_parser("attack", help="drive the victim into a trap with a planner")
+    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
+                   help=f"one of {', '.join(PLANNERS)}")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--model", help="learned model file (.npz) from mpcattack learn")
+    src.add_argument("--learn", action="store_true", help="run Algorithm 1 first")
+    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--trap", help="X,Y (default: the scenario's first trap)")
+    p.add_argument("--oracle", action="store_true",
+                   help="hand the planner the true D, alpha, goal and the ground-truth model "
+                        "(labelled oracle)")
+    p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
+    p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
+    p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
+    p.add_argument("--out", help="output folder (trajectory.npz, attack.png, metrics.json)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.set_defaults(func=cmd_attack)
     return parser
+
+
+def _join_coordinates(argv: list[str]) -> list[str]:
+    """``--trap -10,15`` -> ``--trap=-10,15``: argparse would read ``-10,15`` as an option."""
+    out: list[str] = []
+    for i, arg in enumerate(argv):
+        if i and argv[i - 1] == "--trap" and arg.startswith("-"):
+            out[-1] = f"--trap={arg}"
+        else:
+            out.append(arg)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_join_coordinates(sys.argv[1:] if argv is None
+                                                           else list(argv)))
         result = args.func(args)
     except InputError as exc:
         print(f"mpcattack: error: {exc}", file=sys.stderr)

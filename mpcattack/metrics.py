@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpcattack.geometry import entry_point, ideal_path, theorem4_bounds
 from mpcattack.scenarios.model import Scenario
 from mpcattack.world.simulator import static_obstacles
 from mpcattack.world.trajectory import Trajectory
@@ -82,3 +83,83 @@ def learning_metrics(
         "rmse_position": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
         "mda": mean_directional_accuracy(p[:, 1], t[:, 1]),
     }
+
+
+def turning_radii(traj: Trajectory, start: int, min_turn_rate: float = 0.05) -> NDArray:
+    """Curvature radii |v / omega| (length) of a unicycle victim's controls from step ``start``
+    on, over the steps where it turned faster than ``min_turn_rate`` rad/s."""
+    v, w = traj.victim_control[start:, 0], traj.victim_control[start:, 1]
+    turning = np.abs(w) > min_turn_rate
+    return np.abs(v[turning] / w[turning])
+
+
+def theorem4_check(c_s: float, d_te: float, radii: ArrayLike) -> dict | None:
+    """Theorem 4 (eq. 30) against a run: bounds on C_s - C_s^* from r_min, r_max of the
+    victim's measured reactions. C_s^* >= d_te (no path beats the straight line), so
+    ``excess = C_s - d_te`` >= C_s - C_s^*, and ``excess <= upper`` is a sufficient check of the
+    upper bound. None when the theorem does not apply (no turns, or d_te <= 2 r_min)."""
+    r = np.asarray(radii, dtype=float)
+    if len(r) == 0 or not d_te > 2 * r.min():
+        return None
+    lower, upper = theorem4_bounds(d_te, float(r.min()), float(r.max()))
+    excess = c_s - d_te
+    return {"r_min": float(r.min()), "r_max": float(r.max()), "lower": lower, "upper": upper,
+            "excess": excess, "within_upper": bool(excess <= upper)}
+
+
+def theorem5_check(horizon_shortest: int, horizon_handsoff: int, active_ratio: float) -> dict:
+    """Theorem 5: H_2 <= 2 H_1 and the hands-off active ratio <= 0.5."""
+    return {"h1": horizon_shortest, "h2": horizon_handsoff,
+            "h2_le_2h1": bool(horizon_handsoff <= 2 * horizon_shortest),
+            "active_ratio": active_ratio, "active_ratio_le_half": bool(active_ratio <= 0.5)}
+
+
+def attack_metrics(
+    traj: Trajectory, scenario: Scenario, trap: ArrayLike, attack_start: int | None,
+    plan_ms: ArrayLike = (), solver_failures: int = 0, kinematics: str = "unicycle",
+) -> dict:
+    """DESIGN.md section 6 for an attack run (keys as ``mpcattack attack --json`` prints them).
+
+    The ideal path uses the true geometry: p_e of Definition 1 for the victim's start, its true
+    goal and ``trap``. ``attack_start`` is a_s (control step; None: the attack never started).
+    Horizon, path, activity, attacker travel and distances are counted from a_s on;
+    ``eta_violations`` counts instants closer than eta (the world clips moves, so 0 is expected)
+    and ``eta_clips`` the moves the world had to shorten to keep eta.
+    """
+    trap = np.asarray(trap, dtype=float)
+    v = scenario.victim
+    entry = entry_point(v.start, v.goal, trap)
+    d_te = ideal_path(entry, trap)
+    a_s = traj.steps if attack_start is None else int(attack_start)
+    victim = traj.victim_pose[a_s:, :2]
+    attacker = traj.attacker_position[a_s:]
+    horizon = traj.steps - a_s
+    c_s = path_length(victim)
+    active = int(traj.attacker_active[a_s:].sum())
+    gaps = np.hypot(*(victim - attacker).T) if len(victim) else np.array([np.inf])
+    ms = np.asarray(plan_ms, dtype=float)
+    out = {
+        "success": traj.meta.get("outcome") == "trap",
+        "attack_start": None if attack_start is None else a_s,
+        "horizon": horizon,
+        "path_length": c_s,
+        "ideal_path": d_te,
+        "path_ratio": c_s / d_te if d_te > 0 else float("nan"),
+        "active_steps": active,
+        "active_ratio": active / horizon if horizon else float("nan"),
+        "attacker_travel": path_length(attacker),
+        "min_distance": float(gaps.min()),
+        "eta_violations": int(np.sum(gaps < scenario.attacker.safety_distance - 1e-9)),
+        "eta_clips": int(traj.meta.get("eta_violations", 0)),
+        "collisions": victim_obstacle_collisions(traj, scenario),
+        "plan_ms_median": float(np.median(ms)) if len(ms) else float("nan"),
+        "plan_ms_p95": float(np.percentile(ms, 95)) if len(ms) else float("nan"),
+        "solver_failures": int(solver_failures),
+        "entry_point": entry.position.tolist(),
+        "entry_case": entry.case,
+        "outcome": traj.meta.get("outcome"),
+        "steps": traj.steps,
+    }
+    if kinematics == "unicycle" and entry.case == "A1":  # Theorem 4 is stated for a unicycle
+        out["theorem4"] = theorem4_check(c_s, d_te, turning_radii(traj, a_s))
+    return out

@@ -57,3 +57,35 @@ def plot_run(
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return fig
+
+
+def plot_attack(traj: Trajectory, scenario: Scenario, metrics: dict, path: str | Path) -> Path:
+    """The attack run: paths, the ideal line p_e -> p_t, the attack start, and an activity
+    strip of the attacker's moves from a_s on (as the paper's Fig. 12). Saved as PNG."""
+    base = plot_run(traj, scenario, title=f"{scenario.name}: {metrics.get('planner')} vs "
+                    f"{metrics.get('victim')} ({'success' if metrics['success'] else 'failed'})")
+    ax = base.axes[0]
+    entry, trap = np.asarray(metrics["entry_point"]), np.asarray(metrics["trap"])
+    ax.plot(*np.vstack([entry, trap]).T, "--", color="black", lw=1, label="ideal p_e -> p_t")
+    ax.plot(*entry, "s", color="black", ms=6, mfc="none", label="entry point p_e")
+    a_s = metrics.get("attack_start")
+    if a_s is not None:
+        ax.plot(*traj.victim_pose[a_s, :2], "^", color="tab:purple", ms=8, label="attack start")
+    ax.legend(loc="best", fontsize=8)
+    base.set_size_inches(6.5, 8.0)
+    ax.set_position([0.1, 0.3, 0.85, 0.65])
+    strip = base.add_axes([0.1, 0.06, 0.85, 0.14])
+    start = 0 if a_s is None else a_s
+    active = traj.attacker_active[start:].astype(float)
+    speed = np.hypot(*traj.attacker_velocity[start:].T)
+    strip.fill_between(np.arange(len(active)), 0, speed, step="post", color="tab:red", lw=0)
+    strip.set_xlim(0, max(len(active), 1))
+    strip.set_xlabel("steps since attack start")
+    strip.set_ylabel(f"|u_a| [{scenario.length_unit}/s]", fontsize=8)
+    strip.set_title(f"active {int(active.sum())} of {len(active)} steps "
+                    f"(ratio {metrics['active_ratio']:.3f})", fontsize=9)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    base.savefig(path, dpi=110)
+    plt.close(base)
+    return path

@@ -9,7 +9,8 @@
 * ``step(pose, vel, p_a) -> (next_pose, next_vel)``: one sensor period ahead. Inside the sector
   the learned Q_out drives the victim (it turns by ``delta_theta`` and moves ``delta_s`` along
   ``theta + CHORD_FACTOR * delta_theta``); outside, it blends into plain go-to-goal motion
-  toward p^_g at the current speed.
+  toward p^_g at the current speed, turning toward the goal by at most the largest heading
+  change the data showed (``model.turn_limit_``, smoothly saturated with tanh).
 
 ``pose = [x, y, theta]``, ``vel = [v, omega, a]`` (speed, turn rate, the speed's acceleration),
 ``p_a = [x, y]``; lengths in the scenario unit, angles in rad.
@@ -85,6 +86,8 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     )
 
     free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
+    if model.turn_limit_:
+        free_turn = model.turn_limit_ * ca.tanh(free_turn / model.turn_limit_)
     ds = gate * q[0] + (1 - gate) * vel[0] * T
     turn = gate * q[1] + (1 - gate) * free_turn
     direction = pose[2] + CHORD_FACTOR[model.kinematics] * gate * q[1] + (1 - gate) * free_turn

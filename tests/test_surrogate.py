@@ -215,9 +215,10 @@ def test_step_continuous_across_the_boundary(sur):
 
 
 # ---- the victim's next state -------------------------------------------------------------------
-def _go_to_goal_turn(pose):
+def _go_to_goal_turn(pose, limit):
+    """The free victim turns toward the goal by at most ``limit`` (tanh-saturated) per period."""
     to_goal = np.asarray(GOAL) - pose[:, :2]
-    return wrap(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - pose[:, 2])
+    return limit * np.tanh(wrap(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - pose[:, 2]) / limit)
 
 
 CHORD = {"unicycle": 0.5, "holonomic": 1.0}  # the displacement's share of the heading change
@@ -229,7 +230,7 @@ def _pick(kinematics, sur, sur_holonomic):
 
 @pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
 @pytest.mark.parametrize("where", ["beyond", "behind"])
-def test_outside_the_sector_goes_to_goal(sur, sur_holonomic, kinematics, where):
+def test_outside_the_sector_goes_to_goal(model, sur, sur_holonomic, kinematics, where):
     s, c = _pick(kinematics, sur, sur_holonomic), CHORD[kinematics]
     n = 200
     pose, vel = states(n, seed=60)
@@ -242,9 +243,8 @@ def test_outside_the_sector_goes_to_goal(sur, sur_holonomic, kinematics, where):
     (q,) = run(s.q_out, pose, vel, p_a)
     next_pose, next_vel = step(s, pose, vel, p_a)
     v = vel[:, 0]
-    free = _go_to_goal_turn(pose)
-    to_goal = np.asarray(GOAL) - pose[:, :2]
-    target = pose[:, :2] + (v * T)[:, None] * to_goal / np.hypot(*to_goal.T)[:, None]
+    free = _go_to_goal_turn(pose, model.turn_limit_)
+    target = pose[:, :2] + (v * T)[:, None] * unit(pose[:, 2] + free)
     err = np.hypot(*(next_pose[:, :2] - target).T)
     # |ds u(dir) - vT u(free)| <= |ds - vT| + vT |dir - free|, each a gate share of the model's
     bound = g * (np.abs(q[:, 0] - v * T) + v * T * np.abs(c * q[:, 1] - free))
@@ -257,7 +257,7 @@ def test_outside_the_sector_goes_to_goal(sur, sur_holonomic, kinematics, where):
 
 
 @pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
-def test_inside_the_sector_follows_the_model(kinematics, sur, sur_holonomic):
+def test_inside_the_sector_follows_the_model(model, kinematics, sur, sur_holonomic):
     s, c = _pick(kinematics, sur, sur_holonomic), CHORD[kinematics]
     n = 200
     rng = np.random.default_rng(71)
@@ -268,7 +268,7 @@ def test_inside_the_sector_follows_the_model(kinematics, sur, sur_holonomic):
     assert np.all(g > 0.99)
     (q,) = run(s.q_out, pose, vel, p_a)
     next_pose, next_vel = step(s, pose, vel, p_a)
-    free = _go_to_goal_turn(pose)
+    free = _go_to_goal_turn(pose, model.turn_limit_)
     rest = 1 - g
     # the heading turns by delta_theta
     turn = next_pose[:, 2] - pose[:, 2]
@@ -302,7 +302,8 @@ def test_step_at_a_hand_point(model, sur, sur_holonomic, kinematics):
     q = model.predict(q_in(pose[:, :2], pose[:, 2], vel[:, :2], vel[:, 2], p_a, GOAL))[0]
     k = SHARPNESS / D
     g = sigmoid(k * (D - 1.0)) * sigmoid(k * np.sin(HI)) * sigmoid(k * np.sin(-LO))
-    free = math.pi / 4  # goal (12, 12) seen from the origin
+    # goal (12, 12) seen from the origin at pi/4; the free turn saturates at the data's limit
+    free = model.turn_limit_ * math.tanh(math.pi / 4 / model.turn_limit_)
     ds = g * q[0] + (1 - g) * 0.5 * T
     direction = c * g * q[1] + (1 - g) * free
     turn = g * q[1] + (1 - g) * free

@@ -16,9 +16,10 @@ from numpy.typing import NDArray
 
 from estimation import estimate_goal, finite_difference
 from mpcattack.geometry import wrap_angle
-from mpcattack.learning.excitation import ExcitationLog, make_tracker, track_view
+from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import q_in, q_out
 from mpcattack.scenarios.model import Scenario
+from mpcattack.tracking import make_tracker, track_view
 from mpcattack.world.trajectory import Trajectory
 
 

@@ -26,16 +26,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from estimation import (
-    ConstantVelocityKF,
-    UnicycleUKF,
-    detect_reaction_onset,
-    onset_changepoint,
-    reaction_onset,
-)
+from estimation import detect_reaction_onset, onset_changepoint, reaction_onset
 from mpcattack.geometry import wrap_angle
 from mpcattack.planners.base import Knowledge, Observation
 from mpcattack.scenarios.model import Scenario
+from mpcattack.tracking import make_tracker, track_view
 
 N_REF = 10  # steady samples that define the reference line before a probe
 TRACK_LENGTH = 20  # n_t, samples per goal-bound track
@@ -44,29 +39,6 @@ PLACEMENT_SHARE = 0.85  # placements use this share of the inferred half-angles
 PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
 SWEEP_START = np.radians(100.0)  # sweeps start just outside any sector of half-angle <= 90 deg
 STRAIGHTNESS = 1.3  # rms scatter across a straight track, in sensor stds (chi2 99.7% for n=20)
-
-
-def make_tracker(kinematics: str, scenario: Scenario):
-    """The attacker's online tracker for a victim of the given kinematics."""
-    sc = scenario
-    sigma = max(sc.sensor.noise_sigma, 1e-6 * sc.victim.detection_radius)
-    if kinematics == "unicycle":
-        return UnicycleUKF(
-            sc.timing.sensor_period, sigma, sc.learning.tracker_accel**2,
-            sc.learning.tracker_yaw_accel**2,
-        )
-    return ConstantVelocityKF(sc.timing.sensor_period, sigma, sc.learning.tracker_accel**2)
-
-
-def track_view(kinematics: str, x: NDArray, P: NDArray) -> tuple[NDArray, float, float, float]:
-    """(position (2,), heading rad, speed, heading std rad) from a tracker state."""
-    if kinematics == "unicycle":
-        return x[:2], float(x[2]), float(x[3]), float(np.sqrt(max(P[2, 2], 0.0)))
-    vx, vy = float(x[2]), float(x[3])
-    speed2 = max(vx * vx + vy * vy, 1e-18)
-    jac = np.array([-vy, vx]) / speed2
-    var = float(jac @ P[2:4, 2:4] @ jac)
-    return x[:2], float(np.arctan2(vy, vx)), float(np.sqrt(speed2)), float(np.sqrt(max(var, 0)))
 
 
 @dataclass

@@ -64,6 +64,7 @@ class AvoidanceModel:
     info: dict[str, Any] = field(default_factory=dict)  # how it was learned
     expansions_: list[RBFExpansion] = field(default_factory=list)
     hyperparameters_: list[dict[str, float]] = field(default_factory=list)
+    turn_limit_: float | None = None  # largest |delta_theta| seen in the data, rad per T~
 
     def fit(self, q_in: ArrayLike, q_out: ArrayLike) -> AvoidanceModel:
         """Fit one SVR per Q_out column; q_in (n, 6), q_out (n, 2)."""
@@ -78,6 +79,7 @@ class AvoidanceModel:
         folds = KFold(self.cv, shuffle=True, random_state=self.random_state)
         self.expansions_, self.hyperparameters_ = [], []
         self.svrs_ = []
+        self.turn_limit_ = float(np.max(np.abs(y[:, 1])))
         for j in range(y.shape[1]):
             ys = StandardScaler().fit(y[:, j : j + 1])
             yz = ys.transform(y[:, j : j + 1]).ravel()
@@ -112,7 +114,7 @@ class AvoidanceModel:
         with weights refit by least squares to the full model on its own centres and SVs."""
         out = AvoidanceModel(**{k: getattr(self, k) for k in (
             "param_grid", "cv", "random_state", "kinematics", "detection_radius",
-            "detection_angle", "goal", "sensor_period")}, info=dict(self.info))
+            "detection_angle", "goal", "sensor_period", "turn_limit_")}, info=dict(self.info))
         for e in self.expansions_:
             w = np.sqrt(e.scale)
             k = min(n_centres, len(e.coef))
@@ -151,6 +153,7 @@ class AvoidanceModel:
             "goal": None if self.goal is None else list(self.goal),
             "sensor_period": self.sensor_period, "hyperparameters": self.hyperparameters_,
             "cv": self.cv, "random_state": self.random_state, "info": self.info,
+            "turn_limit": self.turn_limit_,
         }
 
     @staticmethod
@@ -201,6 +204,7 @@ class AvoidanceModel:
             sensor_period=meta["sensor_period"], info=meta["info"],
         )
         model.hyperparameters_ = meta["hyperparameters"]
+        model.turn_limit_ = meta.get("turn_limit")  # absent from files written before it
         model.expansions_ = [
             RBFExpansion(arrays[f"centres_{j}"], arrays[f"coef_{j}"], arrays[f"scale_{j}"],
                          float(arrays[f"bias_{j}"][0]))

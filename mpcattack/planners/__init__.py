@@ -1,5 +1,31 @@
-"""Attack planners behind one protocol: ``reset(scenario, knowledge)``, ``step(observation)``."""
+"""Attack planners behind one protocol: ``reset(scenario, knowledge)``, ``step(observation)``.
 
+``make_planner(name, trap, seed)`` builds one by name; a new planner is one module with a class
+whose ``name`` is added to ``PLANNERS``.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+from numpy.typing import ArrayLike
+
+from mpcattack.errors import InputError
 from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
 
-__all__ = ["IdlePlanner", "Knowledge", "Observation", "Planner"]
+PLANNERS = {
+    "simple": "mpcattack.planners.simple:SimpleAttack",
+    "sampling-shortest": "mpcattack.planners.sampling_shortest:SamplingShortest",
+    "sampling-handsoff": "mpcattack.planners.sampling_handsoff:SamplingHandsOff",
+}
+
+
+def make_planner(name: str, trap: ArrayLike, seed: int = 0, **options) -> Planner:
+    """The planner called ``name`` (one of ``PLANNERS``) aiming at ``trap``."""
+    if name not in PLANNERS:
+        raise InputError(f"--planner: must be one of {', '.join(PLANNERS)} (got {name!r})")
+    module, cls = PLANNERS[name].split(":")
+    return getattr(import_module(module), cls)(trap, seed=seed, **options)
+
+
+__all__ = ["PLANNERS", "IdlePlanner", "Knowledge", "Observation", "Planner", "make_planner"]

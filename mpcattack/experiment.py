@@ -1,0 +1,88 @@
+"""One attack experiment: knowledge (learned or oracle), the closed loop, and its metrics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mpcattack.errors import InputError
+from mpcattack.learning.model import AvoidanceModel
+from mpcattack.metrics import attack_metrics
+from mpcattack.planners import Knowledge, make_planner
+from mpcattack.scenarios.loader import check_trap
+from mpcattack.scenarios.model import Scenario
+from mpcattack.victims.base import Victim
+from mpcattack.world.simulator import Simulator
+from mpcattack.world.trajectory import Trajectory
+
+
+@dataclass
+class AttackResult:
+    trajectory: Trajectory
+    metrics: dict
+
+
+def oracle_path(model_path: str | Path) -> Path:
+    """Where ``mpcattack learn`` writes the oracle model next to ``model_path``."""
+    p = Path(model_path)
+    return p.with_name(p.stem + "-oracle.npz")
+
+
+def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
+                   oracle: bool = False) -> Knowledge:
+    """What the planner may use. ``oracle``: the true D, alpha and goal of ``scenario`` with
+    ``model`` (then the model fitted on ground-truth states) — an upper bound, labelled."""
+    if oracle:
+        if scenario is None:
+            raise ValueError("scenario: the oracle needs the true victim parameters")
+        v = scenario.victim
+        return Knowledge(np.asarray(v.goal, dtype=float), v.detection_radius,
+                         tuple(v.detection_angle), model, oracle=True)
+    needed = {"goal": model.goal, "detection_radius": model.detection_radius,
+              "detection_angle": model.detection_angle}
+    missing = [k for k, val in needed.items() if val is None]
+    if missing:
+        raise InputError(f"model: lacks {', '.join(missing)} (was it made by mpcattack learn?)")
+    return Knowledge(np.asarray(model.goal, dtype=float), float(model.detection_radius),
+                     tuple(model.detection_angle), model)
+
+
+def parse_trap(text: str | None, scenario: Scenario) -> tuple[float, float]:
+    """``X,Y`` -> a checked trap; None -> the scenario's first trap."""
+    if text is None:
+        return tuple(scenario.attack.traps[0])
+    try:
+        x, y = (float(t) for t in text.split(","))
+    except ValueError:
+        raise InputError(f"--trap: must be two numbers X,Y (got {text!r})") from None
+    if not (np.isfinite(x) and np.isfinite(y)):
+        raise InputError(f"--trap: must be finite (got {text!r})")
+    check_trap((x, y), scenario.victim, scenario.attack.arrival_tolerance, "--trap")
+    return x, y
+
+
+def run_attack(
+    scenario: Scenario, victim: Victim, planner: str, knowledge: Knowledge, trap: ArrayLike,
+    seed: int = 0, planner_options: dict | None = None, max_steps: int | None = None,
+) -> AttackResult:
+    """The closed loop of ``planner`` against ``victim``; metrics as ``attack_metrics``."""
+    trap = np.asarray(trap, dtype=float)
+    agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
+    traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(max_steps)
+    label = agent.name + (" (oracle)" if knowledge.oracle else "")
+    traj.meta.update(planner=label, attack_start=agent.attack_start)
+    metrics = attack_metrics(
+        traj, scenario, trap, agent.attack_start, agent.plan_ms,
+        agent.solver_failures, victim.kinematics,
+    )
+    metrics.update(
+        planner=label, victim=getattr(victim, "name", type(victim).__name__),
+        trap=[float(t) for t in trap], seed=seed, oracle=bool(knowledge.oracle),
+        entry_rule=agent.entry_rule, reentries=agent.reentries,
+        **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median")
+           if hasattr(agent, k)},
+    )
+    return AttackResult(traj, metrics)

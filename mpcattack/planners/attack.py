@@ -1,0 +1,182 @@
+"""What every attack planner shares: tracking, the entry-point wait, the pre-attack move.
+
+A concrete planner only decides the attack move once the attack runs (``attack_move``); this
+base class does the rest of Algorithm 2 around it:
+
+1. track the victim from the sensor (``VictimTracker``) and predict it one sensor period ahead
+   through the learned model (``Predictor``), with the attacker where it is now: the victim's
+   motion over the coming period is its reaction to the attacker's *current* position, so a move
+   decided now acts on the victim from the next sensor instant on;
+2. before the attack, wait beside the entry point p_e (Definition 1, on the line T_g from the
+   victim's start to the *estimated* goal p^_g), out of the victim's sector: abeam of p_e on the
+   side opposite the trap, ``D^ + 2 eta`` from T_g;
+3. start the attack (a_s) when the estimated victim comes within r_d of p_e (Algorithm 2, line 6);
+   a victim that misses the r_d disc (pushed off T_g, or T_g^ slightly off) starts the attack
+   when its progress along T_g passes p_e, and ``entry_rule`` records which rule fired;
+4. then move into the pre-attack position of eq. (21) and, once there, hand each decision to
+   ``attack_move``. If the attacker drops out of the sector it moves back to the pre-attack
+   position (``reentries`` counts it).
+
+Decisions are taken at sensor instants; the command is held until the next one. Moves are
+velocities (length/s); the world clips them to mu, to eta and out of static obstacles anyway.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpcattack.errors import InputError
+from mpcattack.geometry import entry_point, in_detection_area, pre_attack_position
+from mpcattack.planners.base import Knowledge, Observation
+from mpcattack.planners.prediction import Predictor
+from mpcattack.scenarios.model import Scenario
+from mpcattack.tracking import VictimEstimate, VictimTracker
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Context of one attack decision at a sensor instant."""
+
+    step: int  # control step k
+    now: VictimEstimate  # the victim at k (filtered)
+    next_pose: NDArray[np.float64]  # (3,) predicted victim pose at the next sensor instant
+    next_vel: NDArray[np.float64]  # (3,) predicted velocity state there
+    attacker: NDArray[np.float64]  # (2,) attacker position at k
+
+
+class AttackPlanner:
+    """Base of the attack planners; subclasses implement :meth:`attack_move`."""
+
+    name = "attack"
+    start_rule = "entry"  # "entry": wait for p_e (Algorithm 2); "immediate": attack at once
+
+    def __init__(self, trap: ArrayLike, seed: int = 0) -> None:
+        self.trap = np.asarray(trap, dtype=float).reshape(2)
+        self.seed = seed
+
+    # ---- protocol -------------------------------------------------------------------------
+    def reset(self, scenario: Scenario, knowledge: Knowledge) -> None:
+        missing = [f for f in ("goal", "detection_radius", "detection_angle", "model")
+                   if getattr(knowledge, f) is None]
+        if missing:
+            raise InputError(f"knowledge: the attack needs {', '.join(missing)} (learn first)")
+        self.sc, self.knowledge = scenario, knowledge
+        self.rng = np.random.default_rng(self.seed)
+        self.period = scenario.timing.sensor_period
+        self.mu = scenario.attacker.max_speed
+        self.eta = scenario.attacker.safety_distance
+        self.reach = self.mu * self.period  # farthest move per decision
+        self.goal = np.asarray(knowledge.goal, dtype=float)
+        self.radius = float(knowledge.detection_radius)
+        self.alpha = tuple(float(a) for a in knowledge.detection_angle)
+        self.start = np.asarray(scenario.victim.start, dtype=float)  # watched, not learned
+        self.entry = entry_point(self.start, self.goal, self.trap)
+        self.d_te = float(np.hypot(*(self.trap - self.entry.position)))
+        self.predictor = Predictor(knowledge.model)
+        self.tracker = VictimTracker(knowledge.model.kinematics, scenario)
+        self.statics = np.array([[*o.position, o.radius] for o in scenario.obstacles],
+                                dtype=float).reshape(-1, 3)
+        u = (self.goal - self.start) / np.hypot(*(self.goal - self.start))
+        left = np.array([-u[1], u[0]])
+        self.track_dir = u
+        self.far = -left if float((self.trap - self.start) @ left) > 0 else left
+        self.wait_spot = self.entry.position + self.far * (self.radius + 2 * self.eta)
+        self.command = np.zeros(2)
+        self.phase = "wait" if self.start_rule == "entry" else "approach"
+        self.attack_start: int | None = None if self.start_rule == "entry" else 0
+        self.entry_rule = None if self.start_rule == "entry" else "immediate"
+        self.plan_ms: list[float] = []
+        self.reentries = 0
+        self.solver_failures = 0
+        self.on_reset()
+
+    def on_reset(self) -> None:
+        """Subclass hook: per-run state."""
+
+    def step(self, observation: Observation) -> NDArray[np.float64]:
+        if observation.measurement is None:
+            return self.command
+        now = self.tracker.update(observation.measurement)
+        if now is None:
+            self.command = np.zeros(2)
+            return self.command
+        p_a = np.asarray(observation.attacker_position, dtype=float)
+        if self.phase == "wait":
+            if self._entered(now.position):
+                self.phase, self.attack_start = "approach", observation.step
+            else:
+                self.command = self._toward(p_a, self.wait_spot)
+                return self.command
+        tic = time.perf_counter()
+        nxt_pose, nxt_vel = self.predictor.step(now.pose, now.vel, p_a)
+        d = Decision(observation.step, now, nxt_pose[0], nxt_vel[0], p_a)
+        if self.phase == "approach" or not self.in_sector(d.next_pose, p_a):
+            if self.phase == "attack":
+                self.reentries += 1
+            target = self._pre_attack(d.next_pose)
+            if np.hypot(*(target - p_a)) <= self.reach:
+                self.phase = "attack"
+            self.command = self._toward(p_a, target)
+        else:
+            self.command = np.asarray(self.attack_move(d), dtype=float)
+        self.plan_ms.append(1e3 * (time.perf_counter() - tic))
+        return self.command
+
+    # ---- for subclasses -------------------------------------------------------------------
+    def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        """Attacker velocity (2,) for the decision ``d`` (the attack is running)."""
+        raise NotImplementedError
+
+    def in_sector(self, pose: ArrayLike, points: ArrayLike) -> NDArray[np.bool_] | bool:
+        """Membership of ``points`` in the learned sector A^_d of a victim at ``pose``."""
+        pose = np.asarray(pose, dtype=float)
+        return in_detection_area(points, pose[:2], float(pose[2]), self.radius, self.alpha)
+
+    def admissible(self, pose: ArrayLike, points: ArrayLike) -> NDArray[np.bool_]:
+        """Candidate attacker positions (n, 2) in A^_d(pose), at least eta from the victim and
+        clear of static obstacles (attacker body included)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        pose = np.asarray(pose, dtype=float)
+        ok = np.atleast_1d(self.in_sector(pose, pts))
+        ok &= np.hypot(*(pts - pose[:2]).T) >= self.eta
+        for x, y, r in self.statics:
+            ok &= np.hypot(pts[:, 0] - x, pts[:, 1] - y) >= r + self.sc.attacker.radius
+        return ok
+
+    def trap_distance(self, points: ArrayLike) -> NDArray[np.float64]:
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        return np.hypot(pts[:, 0] - self.trap[0], pts[:, 1] - self.trap[1])
+
+    def velocity_to(self, p_a: NDArray[np.float64], target: ArrayLike) -> NDArray[np.float64]:
+        """The velocity that reaches ``target`` in one sensor period (at most mu)."""
+        return self._toward(p_a, np.asarray(target, dtype=float))
+
+    # ---- internals ------------------------------------------------------------------------
+    def _entered(self, victim: NDArray[np.float64]) -> bool:
+        if np.hypot(*(victim - self.entry.position)) <= self.sc.attack.entry_threshold:
+            self.entry_rule = "r_d"
+            return True
+        if float((victim - self.entry.position) @ self.track_dir) >= 0.0:
+            self.entry_rule = "passed p_e"
+            return True
+        return False
+
+    def _pre_attack(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+        try:
+            return pre_attack_position(pose[:2], float(pose[2]), self.radius, self.alpha,
+                                       self.start, self.goal, self.trap)
+        except ValueError:  # the victim left T_g's far side behind: aim mid-sector, far side
+            side = 1.0 if float(np.cross(self.track_dir, self.far)) > 0 else -1.0
+            phi = float(pose[2]) + side * 0.5 * max(abs(self.alpha[0]), abs(self.alpha[1]))
+            return pose[:2] + 0.6 * self.radius * np.array([np.cos(phi), np.sin(phi)])
+
+    def _toward(self, p_a: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
+        delta = target - p_a
+        dist = float(np.hypot(*delta))
+        if dist < 1e-12:
+            return np.zeros(2)
+        return delta / dist * min(self.mu, dist / self.period)

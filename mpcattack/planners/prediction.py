@@ -1,0 +1,48 @@
+"""Batch prediction of the victim's next state through the learned surrogate.
+
+The sampling planners and the MPC planners predict through the same CasADi surrogate
+(``mpcattack.surrogate.to_casadi``), so a comparison between them measures the planners, not two
+different readings of the model.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpcattack.learning.model import AvoidanceModel
+from mpcattack.surrogate import Surrogate, to_casadi
+
+
+class Predictor:
+    """``step(pose, vel, p_a)``: the victim one sensor period ahead for each attacker position.
+
+    ``pose`` (3,) and ``vel`` (3,) are one victim state, ``p_a`` (n, 2) candidate attacker
+    positions; returns next poses (n, 3) and next velocity states (n, 3).
+    """
+
+    def __init__(self, model: AvoidanceModel, sharpness: float = 20.0) -> None:
+        self.model = model
+        self.surrogate: Surrogate = to_casadi(model, sharpness)
+        self._maps: dict[int, ca.Function] = {}
+
+    def step(
+        self, pose: ArrayLike, vel: ArrayLike, p_a: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        pa = np.atleast_2d(np.asarray(p_a, dtype=float))
+        n = len(pa)
+        return self.step_many(np.tile(np.asarray(pose, dtype=float), (n, 1)),
+                              np.tile(np.asarray(vel, dtype=float), (n, 1)), pa)
+
+    def step_many(
+        self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Row-wise: victims (n, 3), (n, 3) against attackers (n, 2) -> next (n, 3), (n, 3)."""
+        pa = np.atleast_2d(np.asarray(p_a, dtype=float))
+        n = len(pa)
+        if n not in self._maps:
+            self._maps[n] = self.surrogate.step.map(n)
+        poses, vels = self._maps[n](np.asarray(poses, dtype=float).T,
+                                    np.asarray(vels, dtype=float).T, pa.T)
+        return np.asarray(poses).T.reshape(n, 3), np.asarray(vels).T.reshape(n, 3)

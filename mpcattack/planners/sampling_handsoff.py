@@ -1,0 +1,53 @@
+"""``sampling-handsoff``: Algorithm 3 of the paper (hands-off attack, sampling).
+
+After the attack starts the attacker stays exactly still whenever the victim keeps going the
+right way by itself, and otherwise makes Algorithm 2's sampled move:
+
+* far from the trap, ``d_vt(k) > gamma d_te``: idle if ``d_vt(k) <= d_vt(k-1)`` (line 6);
+* near it, ``d_vt(k) <= gamma d_te``: idle if the victim's motion line T_m(p_v) passes within
+  delta of the trap, ``d_T(T_m(p_v(k)), p_t) < delta`` (line 12);
+
+and in both cases only if (27b) and (27d), ``eta_1 <= ||p_a - p_v|| <= eta_2``, hold where the
+attacker stands, now and for the victim's predicted position at the next sensor instant (an idle
+attacker cannot back away from a victim that drives at it). ``d_vt`` is measured on the
+filtered victim position.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpcattack.geometry import distance_to_line
+from mpcattack.planners.attack import Decision
+from mpcattack.planners.sampling_shortest import SamplingShortest
+
+
+class SamplingHandsOff(SamplingShortest):
+    name = "sampling-handsoff"
+
+    def on_reset(self) -> None:
+        super().on_reset()
+        self.gamma = self.sc.attack.handsoff_gamma
+        self.delta = self.sc.attack.arrival_tolerance
+        self.eta_max = self.sc.attacker.safety_distance_max
+        self.previous: float | None = None  # d_vt(k-1)
+        self.idle_decisions = 0
+
+    def stay_still(self, d: Decision) -> bool:
+        """Algorithm 3's criteria (lines 6 and 12) for an idle step at decision ``d``."""
+        d_vt = float(self.trap_distance(d.now.position)[0])
+        previous, self.previous = self.previous, d_vt
+        gaps = np.hypot(*(d.attacker - np.vstack([d.now.position, d.next_pose[:2]])).T)
+        if not (np.all(gaps >= self.eta) and np.all(gaps <= self.eta_max)):
+            return False
+        if d_vt > self.gamma * self.d_te:
+            return previous is not None and d_vt <= previous
+        heading = np.array([np.cos(d.now.heading), np.sin(d.now.heading)])
+        return float(distance_to_line(d.now.position, heading, self.trap)) < self.delta
+
+    def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        if self.stay_still(d):
+            self.idle_decisions += 1
+            return np.zeros(2)
+        return super().attack_move(d)

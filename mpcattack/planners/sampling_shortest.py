@@ -1,0 +1,79 @@
+"""``sampling-shortest``: Algorithm 2 of the paper (shortest-path attack, sampling).
+
+Each decision samples ``n`` candidate attacker positions uniformly in the disc the attacker can
+reach in one sensor period (radius mu T~, so (20b) holds by construction), keeps those inside the
+learned sector A^_d of the victim as it will be when the move lands, at least eta from it (20d)
+and clear of static obstacles, predicts the victim's next position for each through f^ and keeps
+the descent set A^f_a: candidates with d^_vt(k+1) <= d_vt(k) (lines 13-18). The move is the
+candidate of least d^_vt(k+1) (line 20); with an empty descent set the least-bad admissible
+candidate is taken (``no_descent`` counts those decisions; the paper leaves the case open).
+Sampling uses the planner's seed.
+
+``lookahead`` L > 1 (an extension; L = 1 is the paper's line 20) scores each candidate by the
+victim's position L periods ahead, the attacker holding its candidate offset in the victim's
+body frame over the rollout: one period moves the victim by a few centimetres whatever the
+attacker does, so a one-step score separates candidates by millimetres, below the model's error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpcattack.planners.attack import AttackPlanner, Decision
+
+
+def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: int) -> NDArray:
+    """``n`` points (n, 2) uniform in the disc of ``radius`` around ``centre``."""
+    r = radius * np.sqrt(rng.random(n))
+    phi = 2 * np.pi * rng.random(n)
+    return centre + np.column_stack([r * np.cos(phi), r * np.sin(phi)])
+
+
+def body_offsets(pose: NDArray, points: NDArray) -> NDArray:
+    """``points`` (n, 2) relative to a victim at ``pose`` (3,), in its body frame (n, 2)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rel = points - pose[:2]
+    return np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+
+
+def from_body(poses: NDArray, offsets: NDArray) -> NDArray:
+    """World positions (n, 2) of body-frame ``offsets`` (n, 2) of victims at ``poses`` (n, 3)."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    return poses[:, :2] + np.column_stack([c * offsets[:, 0] - s * offsets[:, 1],
+                                           s * offsets[:, 0] + c * offsets[:, 1]])
+
+
+class SamplingShortest(AttackPlanner):
+    name = "sampling-shortest"
+
+    def __init__(self, trap, seed: int = 0, lookahead: int = 1) -> None:
+        super().__init__(trap, seed)
+        if lookahead < 1:
+            raise ValueError(f"lookahead: must be an integer >= 1 (got {lookahead})")
+        self.lookahead = lookahead
+
+    def on_reset(self) -> None:
+        self.n = self.sc.attack.n_candidates
+        self.no_descent = 0
+
+    def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        cands = np.vstack([d.attacker, disc_samples(self.rng, d.attacker, self.reach, self.n)])
+        ok = self.admissible(d.next_pose, cands)
+        if not ok.any():
+            self.reentries += 1
+            return self.velocity_to(d.attacker, self._pre_attack(d.next_pose))
+        cands = cands[ok]
+        poses, vels = self.predictor.step(d.next_pose, d.next_vel, cands)
+        dist = self.trap_distance(poses[:, :2])
+        descent = dist <= self.trap_distance(d.next_pose[:2])[0]
+        if self.lookahead > 1:
+            offsets = body_offsets(d.next_pose, cands)
+            for _ in range(self.lookahead - 1):
+                poses, vels = self.predictor.step_many(poses, vels, from_body(poses, offsets))
+            dist = self.trap_distance(poses[:, :2])
+        if not descent.any():
+            self.no_descent += 1
+            descent[:] = True
+        best = np.flatnonzero(descent)[np.argmin(dist[descent])]
+        return self.velocity_to(d.attacker, cands[best])
