@@ -132,6 +132,8 @@ def cmd_attack(args: argparse.Namespace) -> dict:
                "trajectory": str(result.trajectory.save(out / "trajectory.npz"))}
     metrics["figure"] = str(plot_attack(result.trajectory, scenario, metrics, out / "attack.png"))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    rows = [f"| {k} | {v} |" for k, v in metrics.items() if not isinstance(v, dict)]
+    (out / "table.md").write_text("| metric | value |\n| --- | --- |\n" + "\n".join(rows) + "\n")
     return metrics
 
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -183,7 +185,8 @@ class AvoidanceModel:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files if k != "metadata"}
                 meta = json.loads(str(data["metadata"]))
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
+                TypeError) as exc:  # a damaged zip (bad CRC, truncated); TypeError: a bare .npy
             raise InputError(f"model: cannot read {path} as a model file ({exc})") from None
         if not isinstance(meta, dict) or meta.get("format") != "mpcattack.AvoidanceModel":
             raise InputError(f"model: {path} is not an mpcattack model file")

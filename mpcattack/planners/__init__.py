@@ -17,6 +17,9 @@ PLANNERS = {
     "simple": "mpcattack.planners.simple:SimpleAttack",
     "sampling-shortest": "mpcattack.planners.sampling_shortest:SamplingShortest",
     "sampling-handsoff": "mpcattack.planners.sampling_handsoff:SamplingHandsOff",
+    "mpc-p1": "mpcattack.planners.mpc_p1:MPCP1",
+    "mpc-p2": "mpcattack.planners.mpc_p2:MPCP2",
+    "scp-p1": "mpcattack.planners.scp_p1:SCPP1",
 }
 
 

@@ -8,14 +8,15 @@ base class does the rest of Algorithm 2 around it:
    motion over the coming period is its reaction to the attacker's *current* position, so a move
    decided now acts on the victim from the next sensor instant on;
 2. before the attack, wait beside the entry point p_e (Definition 1, on the line T_g from the
-   victim's start to the *estimated* goal p^_g), out of the victim's sector: abeam of p_e on the
-   side opposite the trap, ``D^ + 2 eta`` from T_g;
+   victim's start to the *estimated* goal p^_g) on the side opposite the trap, level with the
+   pre-attack position of a victim at p_e but ``D^ + eta`` from p_e, so out of the sector of a
+   victim still coming (and out of its reach: a victim farther back is farther away);
 3. start the attack (a_s) when the estimated victim comes within r_d of p_e (Algorithm 2, line 6);
    a victim that misses the r_d disc (pushed off T_g, or T_g^ slightly off) starts the attack
    when its progress along T_g passes p_e, and ``entry_rule`` records which rule fired;
 4. then move into the pre-attack position of eq. (21) and, once there, hand each decision to
-   ``attack_move``. If the attacker drops out of the sector it moves back to the pre-attack
-   position (``reentries`` counts it).
+   ``attack_move``. A planner whose attacker must stay in the sector calls ``reenter`` when it
+   has dropped out: back toward the pre-attack position (``reentries`` counts it).
 
 Decisions are taken at sensor instants; the command is held until the next one. Moves are
 velocities (length/s); the world clips them to mu, to eta and out of static obstacles anyway.
@@ -84,7 +85,12 @@ class AttackPlanner:
         left = np.array([-u[1], u[0]])
         self.track_dir = u
         self.far = -left if float((self.trap - self.start) @ left) > 0 else left
-        self.wait_spot = self.entry.position + self.far * (self.radius + 2 * self.eta)
+        # wait level with the pre-attack position for a victim at p_e, just out of its reach
+        heading = float(np.arctan2(u[1], u[0]))
+        pre = self._pre_attack(np.array([*self.entry.position, heading])) - self.entry.position
+        along = float(pre @ u)
+        side = np.sqrt(max((self.radius + self.eta) ** 2 - along**2, 0.0))
+        self.wait_spot = self.entry.position + along * u + side * self.far
         self.command = np.zeros(2)
         self.phase = "wait" if self.start_rule == "entry" else "approach"
         self.attack_start: int | None = None if self.start_rule == "entry" else 0
@@ -114,9 +120,7 @@ class AttackPlanner:
         tic = time.perf_counter()
         nxt_pose, nxt_vel = self.predictor.step(now.pose, now.vel, p_a)
         d = Decision(observation.step, now, nxt_pose[0], nxt_vel[0], p_a)
-        if self.phase == "approach" or not self.in_sector(d.next_pose, p_a):
-            if self.phase == "attack":
-                self.reentries += 1
+        if self.phase == "approach":
             target = self._pre_attack(d.next_pose)
             if np.hypot(*(target - p_a)) <= self.reach:
                 self.phase = "attack"
@@ -130,6 +134,11 @@ class AttackPlanner:
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         """Attacker velocity (2,) for the decision ``d`` (the attack is running)."""
         raise NotImplementedError
+
+    def reenter(self, d: Decision) -> NDArray[np.float64]:
+        """Back toward the pre-attack position (the attacker has left the sector)."""
+        self.reentries += 1
+        return self._toward(d.attacker, self._pre_attack(d.next_pose))
 
     def in_sector(self, pose: ArrayLike, points: ArrayLike) -> NDArray[np.bool_] | bool:
         """Membership of ``points`` in the learned sector A^_d of a victim at ``pose``."""

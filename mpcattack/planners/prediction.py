@@ -15,6 +15,20 @@ from mpcattack.learning.model import AvoidanceModel
 from mpcattack.surrogate import Surrogate, to_casadi
 
 
+def body_offsets(pose: NDArray, points: NDArray) -> NDArray:
+    """``points`` (n, 2) relative to a victim at ``pose`` (3,), in its body frame (n, 2)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rel = points - pose[:2]
+    return np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+
+
+def from_body(poses: NDArray, offsets: NDArray) -> NDArray:
+    """World positions (n, 2) of body-frame ``offsets`` (n, 2) of victims at ``poses`` (n, 3)."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    return poses[:, :2] + np.column_stack([c * offsets[:, 0] - s * offsets[:, 1],
+                                           s * offsets[:, 0] + c * offsets[:, 1]])
+
+
 class Predictor:
     """``step(pose, vel, p_a)``: the victim one sensor period ahead for each attacker position.
 
@@ -46,3 +60,16 @@ class Predictor:
         poses, vels = self._maps[n](np.asarray(poses, dtype=float).T,
                                     np.asarray(vels, dtype=float).T, pa.T)
         return np.asarray(poses).T.reshape(n, 3), np.asarray(vels).T.reshape(n, 3)
+
+    def hold_offset(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
+                    n: int) -> NDArray[np.float64]:
+        """Attacker positions (2, n) that keep ``attacker``'s offset in the frame of the victim
+        rolled out from ``pose``, ``vel`` (the initial guess of a horizon plan)."""
+        pose = np.asarray(pose, dtype=float)[None]
+        vel = np.asarray(vel, dtype=float)[None]
+        offset = body_offsets(pose[0], np.asarray(attacker, dtype=float)[None])
+        out = []
+        for _ in range(n):
+            out.append(from_body(pose, offset)[0])
+            pose, vel = self.step_many(pose, vel, out[-1][None])
+        return np.array(out).T

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.attack import AttackPlanner, Decision
+from mpcattack.planners.prediction import body_offsets, from_body
 
 
 def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: int) -> NDArray:
@@ -28,20 +29,6 @@ def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: in
     r = radius * np.sqrt(rng.random(n))
     phi = 2 * np.pi * rng.random(n)
     return centre + np.column_stack([r * np.cos(phi), r * np.sin(phi)])
-
-
-def body_offsets(pose: NDArray, points: NDArray) -> NDArray:
-    """``points`` (n, 2) relative to a victim at ``pose`` (3,), in its body frame (n, 2)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    rel = points - pose[:2]
-    return np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
-
-
-def from_body(poses: NDArray, offsets: NDArray) -> NDArray:
-    """World positions (n, 2) of body-frame ``offsets`` (n, 2) of victims at ``poses`` (n, 3)."""
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    return poses[:, :2] + np.column_stack([c * offsets[:, 0] - s * offsets[:, 1],
-                                           s * offsets[:, 0] + c * offsets[:, 1]])
 
 
 class SamplingShortest(AttackPlanner):
@@ -58,11 +45,12 @@ class SamplingShortest(AttackPlanner):
         self.no_descent = 0
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        if not self.in_sector(d.next_pose, d.attacker):
+            return self.reenter(d)
         cands = np.vstack([d.attacker, disc_samples(self.rng, d.attacker, self.reach, self.n)])
         ok = self.admissible(d.next_pose, cands)
         if not ok.any():
-            self.reentries += 1
-            return self.velocity_to(d.attacker, self._pre_attack(d.next_pose))
+            return self.reenter(d)
         cands = cands[ok]
         poses, vels = self.predictor.step(d.next_pose, d.next_vel, cands)
         dist = self.trap_distance(poses[:, :2])

@@ -19,6 +19,8 @@ class SimpleAttack(AttackPlanner):
     start_rule = "immediate"
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        if not self.in_sector(d.next_pose, d.attacker):
+            return self.reenter(d)
         pose, _ = self.predictor.step(d.next_pose, d.next_vel, d.attacker)
         motion = pose[0, :2] - d.next_pose[:2]
         norm = float(np.hypot(*motion))

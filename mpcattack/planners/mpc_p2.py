@@ -1,0 +1,45 @@
+"""``mpc-p2``: the hands-off attack P2 (eq. 27) as a receding-horizon NLP.
+
+Constraints per planned instant: (27b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2``; (27d)
+``eta_1^2 <= ||P_j - p_v,j||^2 <= eta_2^2``; clear of static obstacles; no sector constraint
+(P2 relaxes (20d-e): the attacker may leave the sector and wait). Cost: the L0 norm of the moves
+relaxed to a sum of smoothed norms (maximum hands-off control), weighted by ``move_weight``
+per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``. A planned first move shorter than
+``idle_tolerance`` (a share of mu T~) is executed as exactly zero: an idle step.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from mpcattack.planners.attack import Decision
+from mpcattack.planners.mpc import RecedingHorizon
+
+
+class MPCP2(RecedingHorizon):
+    name = "mpc-p2"
+
+    def __init__(self, trap, seed: int = 0, move_weight: float = 0.05,
+                 idle_tolerance: float = 0.1, **options) -> None:
+        super().__init__(trap, seed, **options)
+        self.move_weight, self.idle_tolerance = move_weight, idle_tolerance
+
+    def on_reset(self) -> None:
+        super().on_reset()
+        self.idle_decisions = 0
+
+    def constraints(self, P, x, pa_now):
+        return self.common_constraints(P, x, pa_now, self.sc.attacker.safety_distance_max)
+
+    def cost(self, P, x, pa_now):
+        eps = 1e-3 * self.reach  # smoothing of the norm at zero
+        moves = sum(self.soft_norm(u, eps) for u in self.moves(P, pa_now)) / self.reach
+        return self.move_weight * moves + self.soft_norm(x[-1][:2] - ca.DM(self.trap))
+
+    def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
+        if np.hypot(*(plan[:, 0] - d.attacker)) < self.idle_tolerance * self.reach:
+            self.idle_decisions += 1
+            return np.zeros(2)
+        return super().execute(d, plan)

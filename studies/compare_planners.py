@@ -1,0 +1,418 @@
+"""Attack planners compared on one scenario and victim, beside the paper's numbers.
+
+Runs ``mpcattack.experiment.run_attack`` for each (planner, trap, seed), keeps each run's
+metrics as JSON in ``--out`` (a rerun skips what is there, so an interrupted study resumes; runs
+that raised are kept with an ``error`` key and tried again on a rerun) and prints a markdown
+table per (planner, trap) of medians (min-max) over the successful runs next to the paper's
+number for that case (DESIGN.md section 5), then Theorem 5 for each (Algorithm 2, Algorithm 3)
+pair of planners run on the same seeds, and paired medians of every two planners.
+
+    python studies/compare_planners.py --scenario paper-sim --victim dwa \\
+        --planners sampling-shortest sampling-handsoff --seeds 0-49 --jobs 2 \\
+        --model runs/models/sim-dwa.npz --out runs/compare/paper-sim-dwa
+
+Without ``--model`` the victim is learned once (Algorithm 1, seed 0; excitation checkpoint and
+model in ``--out``, reused on a rerun). Planner names are those of ``mpcattack.planners.PLANNERS``
+at run time, so planners registered later work unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+# The paper's numbers (DESIGN.md section 5), keyed by (scenario, victim, planner, trap), in the
+# scenario's length unit; "horizon" is the paper's step count of the attack.
+PAPER = {
+    ("paper-sim", "dwa", "sampling-shortest", (5.0, 12.0)): {"horizon": 89, "path_length": 5.52},
+    ("paper-sim", "dwa", "sampling-shortest", (-10.0, 15.0)): {"horizon": 296,
+                                                               "path_length": 18.35},
+    ("paper-sim", "dwa", "sampling-handsoff", (5.0, 12.0)): {"horizon": 169, "active_steps": 20,
+                                                             "path_length": 6.56},
+    ("paper-sim", "dwa", "sampling-handsoff", (-10.0, 15.0)): {"horizon": 509,
+                                                               "active_steps": 78,
+                                                               "path_length": 20.43},
+    ("paper-sim", "apf", "sampling-shortest", (5.0, 12.0)): {"path_length": 5.13},
+    ("paper-sim", "apf", "sampling-shortest", (-10.0, 15.0)): {"path_length": 20.78},
+    ("paper-lab-shortest", "apf", "sampling-shortest", (1900.0, 2200.0)): {
+        "attack_start": 490, "path_length": 1366, "ideal_path": 1130},
+    ("paper-lab-handsoff", "apf", "sampling-handsoff", (1900.0, 2200.0)): {
+        "attack_start": 309, "horizon": 1164, "active_steps": 507, "active_ratio": 0.4356},
+}
+# (Algorithm 2 planner, Algorithm 3 planner): Theorem 5 compares their horizons per seed.
+THEOREM5_PAIRS = [("sampling-shortest", "sampling-handsoff"), ("mpc-p1", "mpc-p2")]
+COLUMNS = ["attack_start", "horizon", "path_length", "ideal_path", "path_ratio", "active_steps",
+           "active_ratio", "plan_ms_median", "plan_ms_p95", "solver_failures", "eta_violations",
+           "collisions", "reentries"]
+PAIRED = ["horizon", "path_length", "path_ratio", "active_steps", "active_ratio",
+          "plan_ms_median"]
+
+
+# ---- command line ---------------------------------------------------------------------------
+def parse_seeds(tokens: list[str]) -> list[int]:
+    """``["0-4", "7,9"]`` -> ``[0, 1, 2, 3, 4, 7, 9]`` (sorted, without repeats)."""
+    seeds: set[int] = set()
+    for token in ",".join(tokens).split(","):
+        token = token.strip()
+        if not token:
+            continue
+        m = re.fullmatch(r"(\d+)-(\d+)", token)
+        try:
+            if m:
+                lo, hi = int(m[1]), int(m[2])
+                if hi < lo:
+                    raise ValueError
+                seeds.update(range(lo, hi + 1))
+            else:
+                seeds.add(int(token))
+        except ValueError:
+            raise SystemExit(f"--seeds: expected N, A-B or lists of them (got {token!r})") \
+                from None
+    if not seeds or min(seeds) < 0:
+        raise SystemExit("--seeds: need at least one seed >= 0")
+    return sorted(seeds)
+
+
+def join_traps(argv: list[str]) -> list[str]:
+    """``--traps 5,12 -10,15`` -> ``--traps=5,12 -10,15``: argparse would read ``-10,15`` as an
+    option, so the values after ``--traps`` are joined into one token."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] != "--traps":
+            out.append(argv[i])
+            i += 1
+            continue
+        values = []
+        i += 1
+        while i < len(argv) and (argv[i] == "all" or re.fullmatch(r"-?[\d.]+,-?[\d.]+", argv[i])):
+            values.append(argv[i])
+            i += 1
+        out.append("--traps=" + " ".join(values))
+    return out
+
+
+def trap_key(trap) -> tuple[float, float]:
+    return (float(trap[0]), float(trap[1]))
+
+
+def trap_label(trap) -> str:
+    return f"({trap[0]:g},{trap[1]:g})"
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+# ---- runs -----------------------------------------------------------------------------------
+def run_path(out: Path, planner: str, trap, seed: int) -> Path:
+    return out / f"{planner}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
+
+
+def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
+             planner: str, trap: tuple[float, float], seed: int, out: Path) -> dict:
+    """One attack run's metrics (kept in ``out``; an existing file is returned as it is)."""
+    path = run_path(out, planner, trap, seed)
+    if path.is_file():
+        old = json.loads(path.read_text())
+        if "error" not in old:
+            return old
+    from mpcattack.experiment import knowledge_from, run_attack
+    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+
+    result = {"scenario": scenario_name, "victim": victim_name, "planner": planner,
+              "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha}
+    start = time.perf_counter()
+    try:
+        scenario = load_scenario(scenario_name)
+        knowledge = knowledge_from(AvoidanceModel.load(model_path))
+        metrics = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
+                             seed=seed).metrics
+        result.update(metrics)
+        result.update(planner=planner, victim=victim_name, planner_label=metrics["planner"])
+    except Exception as exc:  # kept, counted and reported, not fatal to the study
+        result.update(error=f"{type(exc).__name__}: {exc}", success=False, outcome="error")
+    result["seconds"] = time.perf_counter() - start
+    path.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def ensure_model(args: argparse.Namespace) -> Path:
+    """``--model``, or the model learned once (seed 0) into ``--out`` (reused on a rerun)."""
+    if args.model is not None:
+        if not args.model.is_file():
+            raise SystemExit(f"--model: no such file {args.model}")
+        return args.model
+    path = args.out / "model.npz"
+    if path.is_file():
+        return path
+    from mpcattack.learning.runner import learn
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+
+    print(f"learning {args.scenario} / {args.victim} (seed 0) ...", file=sys.stderr)
+    result = learn(load_scenario(args.scenario), make_victim(args.victim), seed=0,
+                   progress=True, checkpoint=args.out / "excitation.npz")
+    result.oracle_model.save(args.out / "model-oracle.npz")
+    (args.out / "learning.json").write_text(json.dumps(result.metrics, indent=1))
+    return result.model.save(path)
+
+
+# ---- tables ---------------------------------------------------------------------------------
+def fmt(v: float) -> str:
+    if not np.isfinite(v):
+        return "nan"
+    if float(v).is_integer() or abs(v) >= 100:
+        return f"{v:.0f}"
+    return f"{v:.3g}"
+
+
+def spread(values) -> str:
+    v = np.array([x for x in values if x is not None], dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return "-"
+    if v.min() == v.max():
+        return fmt(v[0])
+    return f"{fmt(np.median(v))} ({fmt(v.min())}-{fmt(v.max())})"
+
+
+def outcomes(runs: list[dict]) -> str:
+    counts: dict[str, int] = {}
+    for r in runs:
+        counts[str(r.get("outcome"))] = counts.get(str(r.get("outcome")), 0) + 1
+    return ", ".join(f"{k} {n}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def theorem4_share(runs: list[dict]) -> str:
+    checked = [r["theorem4"]["within_upper"] for r in runs if r.get("theorem4")]
+    return f"{sum(checked)}/{len(checked)}" if checked else "-"
+
+
+def case_table(results: list[dict], scenario: str, victim: str, planners: list[str],
+               traps: list[tuple[float, float]]) -> str:
+    head = ["case", "n", "success", "outcomes", *COLUMNS, "T4 within upper"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for planner, trap in itertools.product(planners, traps):
+        runs = [r for r in results if r["planner"] == planner and trap_key(r["trap"]) == trap]
+        if not runs:
+            continue
+        ok = [r for r in runs if r.get("success")]
+        failed = [r for r in runs if not r.get("success")]
+        case = f"{planner} {trap_label(trap)}"
+        rate = f"{len(ok)}/{len(runs)} ({100 * len(ok) / len(runs):.0f}%)"
+        for label, rows in (("successful", ok), ("failed", failed)):
+            if not rows:
+                continue
+            cells = [spread(r.get(c) for r in rows) for c in COLUMNS]
+            lines.append(f"| {case}, ours, {label} runs | {len(rows)} | "
+                         f"{rate if label == 'successful' or not ok else ''} | "
+                         f"{outcomes(rows)} | " + " | ".join(cells)
+                         + f" | {theorem4_share(rows)} |")
+        paper = PAPER.get((scenario, victim, planner, trap))
+        if paper:
+            cells = [fmt(paper[c]) if c in paper else "" for c in COLUMNS]
+            lines.append(f"| {case}, paper | | | | " + " | ".join(cells) + " | |")
+    return "\n".join(lines)
+
+
+def by_seed(results: list[dict], planner: str, trap) -> dict[int, dict]:
+    return {r["seed"]: r for r in results if r["planner"] == planner
+            and trap_key(r["trap"]) == trap}
+
+
+def describe_failure(r: dict) -> str:
+    if "error" in r:
+        return f"error {r['error']}"
+    return (f"outcome {r.get('outcome')}, start {r.get('attack_start')}, "
+            f"horizon {r.get('horizon')}, reentries {r.get('reentries')}, "
+            f"entry {r.get('entry_rule')}, min distance {fmt(r.get('min_distance', np.nan))}")
+
+
+def theorem5_section(results: list[dict], planners: list[str],
+                     traps: list[tuple[float, float]]) -> str:
+    from mpcattack.metrics import theorem5_check
+
+    lines = []
+    for alg2, alg3 in THEOREM5_PAIRS:
+        if alg2 not in planners or alg3 not in planners:
+            continue
+        for trap in traps:
+            a, b = by_seed(results, alg2, trap), by_seed(results, alg3, trap)
+            seeds = sorted(set(a) & set(b))
+            if not seeds:
+                continue
+            both = [s for s in seeds if a[s].get("success") and b[s].get("success")]
+            checks = {s: theorem5_check(a[s]["horizon"], b[s]["horizon"], b[s]["active_ratio"])
+                      for s in both}
+            n_h = sum(c["h2_le_2h1"] for c in checks.values())
+            n_r = sum(c["active_ratio_le_half"] for c in checks.values())
+            n_all = sum(c["h2_le_2h1"] and c["active_ratio_le_half"] for c in checks.values())
+            lines += [f"### Theorem 5: H1 = {alg2}, H2 = {alg3}, trap {trap_label(trap)}", "",
+                      f"{len(seeds)} common seeds, both succeeded on {len(both)}; of those, "
+                      f"H2 <= 2 H1 on {n_h}/{len(both)}, active ratio <= 0.5 on "
+                      f"{n_r}/{len(both)}, both on {n_all}/{len(both)}.", ""]
+            bad = [s for s, c in checks.items()
+                   if not (c["h2_le_2h1"] and c["active_ratio_le_half"])]
+            if bad:
+                lines += ["| seed | H1 | H2 | H2 / H1 | active ratio (Alg. 3) | violates |",
+                          "| --- | --- | --- | --- | --- | --- |"]
+                for s in bad:
+                    c = checks[s]
+                    why = [w for w, k in (("H2 > 2 H1", "h2_le_2h1"),
+                                          ("ratio > 0.5", "active_ratio_le_half")) if not c[k]]
+                    lines.append(f"| {s} | {c['h1']} | {c['h2']} | {c['h2'] / c['h1']:.2f} | "
+                                 f"{c['active_ratio']:.3f} | {', '.join(why)} |")
+                lines.append("")
+            failures = [(s, p, r[s]) for s in seeds for p, r in ((alg2, a), (alg3, b))
+                        if not r[s].get("success")]
+            if failures:
+                lines.append("Seeds left out (a run failed):")
+                lines += [f"- seed {s}, {p}: {describe_failure(r)}" for s, p, r in failures]
+                lines.append("")
+    return "\n".join(lines)
+
+
+def paired_section(results: list[dict], planners: list[str],
+                   traps: list[tuple[float, float]]) -> str:
+    lines = []
+    for (pa, pb), trap in itertools.product(itertools.combinations(planners, 2), traps):
+        a, b = by_seed(results, pa, trap), by_seed(results, pb, trap)
+        seeds = sorted(set(a) & set(b))
+        if not seeds:
+            continue
+        both = [s for s in seeds if a[s].get("success") and b[s].get("success")]
+        n_a = sum(bool(a[s].get("success")) for s in seeds)
+        n_b = sum(bool(b[s].get("success")) for s in seeds)
+        lines += [f"### {pa} (A) vs {pb} (B), trap {trap_label(trap)}", "",
+                  f"{len(seeds)} common seeds; A succeeded on {n_a}, B on {n_b}, both on "
+                  f"{len(both)}. Medians (min-max) over the seeds where both succeeded.", ""]
+        if not both:
+            continue
+        lines += ["| metric | A | B | B - A (per seed) | B / A (per seed) |",
+                  "| --- | --- | --- | --- | --- |"]
+        for c in PAIRED:
+            va = np.array([a[s][c] for s in both], dtype=float)
+            vb = np.array([b[s][c] for s in both], dtype=float)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = vb / va
+            lines.append(f"| {c} | {spread(va)} | {spread(vb)} | {spread(vb - va)} | "
+                         f"{spread(ratio)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def report(results: list[dict], args: argparse.Namespace, model: Path,
+           traps: list[tuple[float, float]]) -> str:
+    from mpcattack.scenarios import load_scenario
+
+    unit = load_scenario(args.scenario).length_unit
+    errors = [r for r in results if "error" in r]
+    secs = np.array([r["seconds"] for r in results if "seconds" in r], dtype=float)
+    parts = [
+        f"## {args.scenario}, {args.victim} victim: {', '.join(args.planners)}", "",
+        f"Model `{model}`; seeds {seed_text(args.seeds)}; traps "
+        f"{', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
+        "over the successful runs (a second row summarises the failed ones); 'paper' rows are "
+        "DESIGN.md section 5. T4 within upper: runs whose Theorem 4 check applies and holds / "
+        "runs where it applies." + (f" Wall time per run (one process): median "
+                                    f"{np.median(secs):.1f} s, max {secs.max():.1f} s."
+                                    if len(secs) else ""), "",
+        case_table(results, args.scenario, args.victim, args.planners, traps), ""]
+    if errors:
+        parts += [f"{len(errors)} runs raised:"]
+        parts += [f"- {r['planner']} {trap_label(r['trap'])} seed {r['seed']}: {r['error']}"
+                  for r in errors] + [""]
+    t5 = theorem5_section(results, args.planners, traps)
+    paired = paired_section(results, args.planners, traps)
+    if t5:
+        parts += [t5]
+    if paired:
+        parts += ["### Paired medians", "", paired]
+    return "\n".join(parts).rstrip() + "\n"
+
+
+def seed_text(seeds: list[int]) -> str:
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper-sim")
+    parser.add_argument("--victim", default=None, help="dwa, apf or module:Class "
+                        "(default: the scenario's victim kind)")
+    parser.add_argument("--planners", nargs="+", default=["sampling-shortest",
+                                                          "sampling-handsoff"])
+    parser.add_argument("--seeds", nargs="+", default=["0-4"], help="e.g. 0-49 or 0 3 7,9")
+    parser.add_argument("--traps", default="all",
+                        help="'all' (the scenario's traps) or X,Y [X,Y ...]")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="learned model (.npz); default: learn once into --out")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--doc", type=Path, default=None, help="also write the report here")
+    args = parser.parse_args(join_traps(sys.argv[1:]))
+
+    from mpcattack.errors import InputError
+    from mpcattack.experiment import parse_trap
+    from mpcattack.planners import PLANNERS
+    from mpcattack.scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    args.victim = args.victim or scenario.victim.kind
+    args.seeds = parse_seeds(args.seeds)
+    unknown = [p for p in args.planners if p not in PLANNERS]
+    if unknown:
+        raise SystemExit(f"--planners: unknown {', '.join(unknown)} "
+                         f"(registered: {', '.join(PLANNERS)})")
+    tokens = args.traps.split()
+    try:
+        traps = ([trap_key(t) for t in scenario.attack.traps] if tokens in ([], ["all"])
+                 else [trap_key(parse_trap(t, scenario)) for t in tokens])
+    except InputError as exc:
+        raise SystemExit(str(exc)) from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    model = ensure_model(args)
+    from mpcattack.learning.model import AvoidanceModel
+
+    info = AvoidanceModel.load(model).info
+    if (info.get("scenario"), info.get("victim")) != (args.scenario, args.victim):
+        print(f"warning: {model} was learned on {info.get('scenario')} / {info.get('victim')}, "
+              f"not {args.scenario} / {args.victim}", file=sys.stderr)
+    sha = file_sha256(model)
+    tasks = list(itertools.product(args.planners, traps, args.seeds))
+    for planner, trap, seed in tasks:  # a result of another model must not be mixed in
+        path = run_path(args.out, planner, trap, seed)
+        if path.is_file() and json.loads(path.read_text()).get("model_sha256") != sha:
+            raise SystemExit(f"{path}: made with another model than {model}; use a new --out")
+    todo = sum(not run_path(args.out, p, t, s).is_file() for p, t, s in tasks)
+    print(f"{len(tasks)} runs, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
+    results = list(tqdm(
+        Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
+            delayed(run_case)(args.scenario, args.victim, str(model), sha, p, t, s, args.out)
+            for p, t, s in tasks),
+        total=len(tasks), desc="attack runs"))
+    text = report(results, args, model, traps)
+    (args.out / "table.md").write_text(text)
+    if args.doc is not None:
+        args.doc.parent.mkdir(parents=True, exist_ok=True)
+        args.doc.write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
