@@ -7,6 +7,7 @@ whose ``name`` is added to ``PLANNERS``.
 from __future__ import annotations
 
 from importlib import import_module
+from inspect import signature
 
 from numpy.typing import ArrayLike
 
@@ -28,7 +29,16 @@ def make_planner(name: str, trap: ArrayLike, seed: int = 0, **options) -> Planne
     if name not in PLANNERS:
         raise InputError(f"--planner: must be one of {', '.join(PLANNERS)} (got {name!r})")
     module, cls = PLANNERS[name].split(":")
-    return getattr(import_module(module), cls)(trap, seed=seed, **options)
+    factory = getattr(import_module(module), cls)
+    accepted = signature(factory).parameters
+    has_kwargs = any(p.kind is p.VAR_KEYWORD for p in accepted.values())
+    for key in options:
+        if key not in accepted and not has_kwargs:
+            raise InputError(f"--{key}: not an option of planner {name}")
+    try:
+        return factory(trap, seed=seed, **options)
+    except (ValueError, TypeError) as exc:  # e.g. "solver: must be one of ipopt, sqp"
+        raise InputError(f"--{exc}") from None
 
 
 __all__ = ["PLANNERS", "IdlePlanner", "Knowledge", "Observation", "Planner", "make_planner"]

@@ -22,41 +22,60 @@ from numpy.typing import NDArray
 
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.prediction import Predictor
-from mpcattack.planners.sampling_shortest import SamplingShortest, body_offsets, from_body
+from mpcattack.planners.sampling_shortest import SamplingShortest
 
 SOLVERS = ("ipopt", "sqp")
+HESSIANS = ("exact", "limited-memory")
 _IPOPT = {
-    "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 40,
-    "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-3, "ipopt.acceptable_iter": 3,
+    "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-4,
+    "ipopt.acceptable_tol": 1e-2, "ipopt.acceptable_iter": 2, "ipopt.mu_strategy": "adaptive",
     "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-    "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-3,
-
+    "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.warm_start_slack_bound_push": 1e-6,
 }
 _SQP = {"print_time": False, "print_header": False, "print_iteration": False,
-        "print_status": False, "max_iter": 30, "qpsol": "qrqp",
-        "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
-        "hessian_approximation": "limited-memory"}
+        "print_status": False, "qpsol": "qrqp",
+        "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}}
+FEASIBILITY_TOL = 0.2  # of the scaled hard constraints: a stopped iterate is usable if within
 
 
 class RecedingHorizon(SamplingShortest):
-    """Base of the MPC planners; subclasses implement :meth:`constraints` and :meth:`cost`."""
+    """Base of the MPC planners; subclasses implement :meth:`constraints` and :meth:`cost`.
+
+    ``horizon`` N sensor periods; ``centres`` kernel centres per output of the compressed
+    surrogate (None: all); ``solver`` "ipopt" or "sqp"; ``hessian`` "exact" or
+    "limited-memory"; ``max_iter`` per solve; ``penalty`` the weight of the squared slacks of
+    the soft constraints (:meth:`soft_constraints`, dimensionless), so the problem is feasible
+    from wherever the attacker stands; ``regularisation`` of the squared moves.
+    """
 
     name = "mpc"
 
-    def __init__(self, trap, seed: int = 0, horizon: int = 15, solver: str = "ipopt",
-                 centres: int | None = 25, regularisation: float = 1e-2) -> None:
+    def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
+                 centres: int | None = 15, regularisation: float = 1e-2,
+                 hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
+                 warm_start: bool = True) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
         if solver not in SOLVERS:
             raise ValueError(f"solver: must be one of {', '.join(SOLVERS)} (got {solver!r})")
-        self.horizon, self.solver_name = horizon, solver
+        if hessian not in HESSIANS:
+            raise ValueError(f"hessian: must be one of {', '.join(HESSIANS)} (got {hessian!r})")
+        if max_iter < 1:
+            raise ValueError(f"max_iter: must be an integer >= 1 (got {max_iter})")
+        self.horizon, self.solver_name, self.hessian = horizon, solver, hessian
         self.centres, self.regularisation = centres, regularisation
+        self.max_iter, self.penalty = max_iter, penalty
+        self.warm_start = warm_start
 
     # ---- to be stated by a subclass -------------------------------------------------------
     def constraints(self, P, x, pa_now) -> list[tuple[ca.SX, float, float]]:
-        """(expression, lower, upper) triples on the plan ``P`` (2, N) and rollout ``x``."""
+        """Hard (expression, lower, upper) triples on the plan ``P`` (2, N) and rollout ``x``."""
         raise NotImplementedError
+
+    def soft_constraints(self, P, x, pa_now) -> list[tuple[ca.SX, float, float]]:
+        """Soft triples, expressions scaled to order one; each violation costs ``penalty`` v^2."""
+        return []
 
     def cost(self, P, x, pa_now) -> ca.SX:
         raise NotImplementedError
@@ -67,17 +86,20 @@ class RecedingHorizon(SamplingShortest):
         prev = ca.horzcat(pa_now, P[:, :-1])
         return [P[:, j] - prev[:, j] for j in range(self.horizon)]
 
-    def common_constraints(self, P, x, pa_now, eta_max: float) -> list:
-        """(20b)/(27b) speed, (20d)/(27d) distance band, static obstacles."""
+    def common_constraints(self, P, x, pa_now) -> list:
+        """Hard: (20b)/(27b) speed, static obstacles."""
         out = []
         for j, u in enumerate(self.moves(P, pa_now)):
-            out.append((ca.sumsqr(u), 0.0, self.reach**2))
-            rel = P[:, j] - x[j][:2]
-            out.append((ca.sumsqr(rel), self.eta**2, eta_max**2))
+            out.append((ca.sumsqr(u) / self.reach**2, 0.0, 1.0))
             for ox, oy, r in self.statics:
-                out.append((ca.sumsqr(P[:, j] - ca.DM([ox, oy])),
-                            (r + self.sc.attacker.radius) ** 2, ca.inf))
+                out.append((ca.sumsqr(P[:, j] - ca.DM([ox, oy])) / self.reach**2,
+                            ((r + self.sc.attacker.radius) / self.reach) ** 2, ca.inf))
         return out
+
+    def distance_band(self, P, x, eta_max: float) -> list:
+        """Soft: (20d)/(27d) ``eta <= ||P_j - p_v,j|| <= eta_max``, in units of eta_max^2."""
+        return [(ca.sumsqr(P[:, j] - x[j][:2]) / eta_max**2, (self.eta / eta_max) ** 2, 1.0)
+                for j in range(self.horizon)]
 
     @staticmethod
     def soft_norm(v, eps: float = 1e-6):
@@ -94,7 +116,7 @@ class RecedingHorizon(SamplingShortest):
         self.solve_status: list[str] = []
         self._build()
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan
-        self._duals: tuple | None = None
+        self._duals: dict | None = None
 
     def _build(self) -> None:
         N, f = self.horizon, self.plan_predictor.surrogate.step
@@ -105,45 +127,61 @@ class RecedingHorizon(SamplingShortest):
         for j in range(N):
             pose, vel = f(pose, vel, P[:, j])
             x.append(pose)
-        cons = self.constraints(P, x, pa_now)
-        g = ca.vertcat(*[c[0] for c in cons])
-        self._lbg = np.array([c[1] for c in cons], dtype=float)
-        self._ubg = np.array([c[2] for c in cons], dtype=float)
+        hard, soft = self.constraints(P, x, pa_now), self.soft_constraints(P, x, pa_now)
+        S = ca.SX.sym("S", len(soft))  # slack of each soft constraint
+        g = ca.vertcat(*[c[0] for c in hard], *[c[0] - S[i] for i, c in enumerate(soft)])
+        self._lbg = np.array([c[1] for c in hard + soft], dtype=float)
+        self._ubg = np.array([c[2] for c in hard + soft], dtype=float)
+        self._n_hard = len(hard)
         reg = self.regularisation * sum(ca.sumsqr(u) for u in self.moves(P, pa_now)) / (
             self.reach**2 * N)
-        J = self.cost(P, x, pa_now) + reg
-        nlp = {"x": ca.vec(P), "p": par, "f": J, "g": g}
+        J = self.cost(P, x, pa_now) + reg + self.penalty * ca.sumsqr(S)
+        self._soft = ca.Function("soft", [ca.vec(P), par], [ca.vertcat(*[c[0] for c in soft])])
+        nlp = {"x": ca.vertcat(ca.vec(P), S), "p": par, "f": J, "g": g}
         if self.solver_name == "ipopt":
-            self._solver = ca.nlpsol("mpc", "ipopt", nlp, {**_IPOPT, "expand": True})
+            opts = {**_IPOPT, "ipopt.max_iter": self.max_iter,
+                    "ipopt.hessian_approximation": self.hessian}
+            self._solver = ca.nlpsol("mpc", "ipopt", nlp, {**opts, "expand": True})
         else:
-            self._solver = ca.nlpsol("mpc", "sqpmethod", nlp, {**_SQP, "expand": True})
-        self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.horzcat(*x)])
+            opts = {**_SQP, "max_iter": self.max_iter, "hessian_approximation": self.hessian}
+            self._solver = ca.nlpsol("mpc", "sqpmethod", nlp, {**opts, "expand": True})
 
     def initial_plan(self, d: Decision) -> NDArray[np.float64]:
         """No plan yet: hold the attacker's offset in the victim's frame over the horizon."""
-        pose, vel = d.next_pose[None], d.next_vel[None]
-        offset = body_offsets(d.next_pose, d.attacker[None])
-        out = []
-        for _ in range(self.horizon):
-            out.append(from_body(pose, offset)[0])
-            pose, vel = self.plan_predictor.step_many(pose, vel, out[-1][None])
-        return np.array(out).T
+        return self.plan_predictor.hold_offset(d.next_pose, d.next_vel, d.attacker,
+                                               self.horizon)
+
+    def _slacks(self, plan: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
+        """The least slacks that make ``plan`` meet the soft constraints."""
+        e = np.asarray(self._soft(plan.T.ravel(), par)).ravel()
+        n = self._n_hard
+        return e - np.clip(e, self._lbg[n:], self._ubg[n:])
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         par = np.concatenate([d.next_pose, d.next_vel, d.attacker])
+        if self._plan is not None and np.hypot(*(self._plan[:, 1] - d.attacker)) > self.reach:
+            self._plan = None  # the attacker did not follow the plan: start afresh
         if self._plan is None:
             guess, lam = self.initial_plan(d), {}
         else:
             guess = np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
-            lam = self._duals or {}
-        sol = self._solver(x0=guess.T.ravel(), p=par, lbg=self._lbg, ubg=self._ubg, **lam)
+            lam = (self._duals or {}) if self.warm_start else {}
+            if not self.warm_start:
+                guess = self.initial_plan(d)
+        x0 = np.concatenate([guess.T.ravel(), self._slacks(guess, par)])
+        sol = self._solver(x0=x0, p=par, lbg=self._lbg, ubg=self._ubg, **lam)
         stats = self._solver.stats()
         self.iterations.append(int(stats.get("iter_count", -1)))
         self.solve_status.append(str(stats.get("return_status", "")))
-        plan = np.asarray(sol["x"]).reshape(self.horizon, 2).T
-        if stats.get("success") and np.all(np.isfinite(plan)):
+        z = np.asarray(sol["x"]).ravel()
+        plan = z[: 2 * self.horizon].reshape(self.horizon, 2).T
+        n, g = self._n_hard, np.asarray(sol["g"]).ravel()[: self._n_hard]
+        usable = (np.all(np.isfinite(z)) and np.all(g >= self._lbg[:n] - FEASIBILITY_TOL)
+                  and np.all(g <= self._ubg[:n] + FEASIBILITY_TOL))
+        if usable:  # converged, or stopped at max_iter on an iterate meeting the hard constraints
             self._plan = plan
-            self._duals = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+            self._duals = ({"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+                           if stats.get("success") else None)
             return self.execute(d, plan)
         self.solver_failures += 1
         self._duals = None

@@ -1,9 +1,10 @@
 """``mpc-p1``: the shortest-path attack P1 (eq. 20) as a receding-horizon NLP.
 
-Constraints per planned instant j: (20b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2``; (20d)
-``eta^2 <= ||P_j - p_v,j||^2``; (20e) P_j inside the learned sector of the victim at that instant
-(``||P_j - p_v,j||^2 <= (margin D^)^2`` and on the inner side of both boundary rays, a linear
-condition given the victim's heading); clear of static obstacles. Cost: the victim's predicted
+Hard constraints per planned instant j: (20b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2`` and clear of
+static obstacles. Soft constraints (slacks with a quadratic penalty, so that the problem stays
+feasible from wherever the attacker stands): (20d) ``eta^2 <= ||P_j - p_v,j||^2``; (20e) P_j
+inside the learned sector of the victim at that instant (``||P_j - p_v,j|| <= margin D^`` and on
+the inner side of both boundary rays, a linear condition given the victim's heading). Cost: the victim's predicted
 path length over the horizon plus ``||p^_v(N) - p_t||``, an admissible bound on the rest of
 its path, and a small regularisation of the moves. The entry-point wait of Algorithm 2 is kept.
 """
@@ -20,11 +21,18 @@ SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the
 class MPCP1(RecedingHorizon):
     name = "mpc-p1"
 
+    def __init__(self, trap, seed: int = 0, reenter: bool = False, **options) -> None:
+        super().__init__(trap, seed, **options)
+        self.reenter_outside = reenter
+
     def constraints(self, P, x, pa_now):
-        out = self.common_constraints(P, x, pa_now, SECTOR_MARGIN * self.radius)
+        return self.common_constraints(P, x, pa_now)
+
+    def soft_constraints(self, P, x, pa_now):
+        out = self.distance_band(P, x, SECTOR_MARGIN * self.radius)
         lo, hi = (SECTOR_MARGIN * a for a in self.alpha)
         for j in range(self.horizon):
-            rel, th = P[:, j] - x[j][:2], x[j][2]
+            rel, th = (P[:, j] - x[j][:2]) / self.radius, x[j][2]
             ray_hi = ca.vertcat(ca.cos(th + hi), ca.sin(th + hi))
             ray_lo = ca.vertcat(ca.cos(th + lo), ca.sin(th + lo))
             out.append((ray_hi[0] * rel[1] - ray_hi[1] * rel[0], -ca.inf, 0.0))  # right of hi
@@ -36,7 +44,7 @@ class MPCP1(RecedingHorizon):
         return path + self.soft_norm(x[-1][:2] - ca.DM(self.trap))
 
     def attack_move(self, d):
-        if not self.in_sector(d.next_pose, d.attacker):
+        if self.reenter_outside and not self.in_sector(d.next_pose, d.attacker):
             return self.reenter(d)
         return super().attack_move(d)
 

@@ -31,7 +31,10 @@ class MPCP2(RecedingHorizon):
         self.idle_decisions = 0
 
     def constraints(self, P, x, pa_now):
-        return self.common_constraints(P, x, pa_now, self.sc.attacker.safety_distance_max)
+        return self.common_constraints(P, x, pa_now)
+
+    def soft_constraints(self, P, x, pa_now):
+        return self.distance_band(P, x, self.sc.attacker.safety_distance_max)
 
     def cost(self, P, x, pa_now):
         eps = 1e-3 * self.reach  # smoothing of the norm at zero

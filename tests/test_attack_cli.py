@@ -1,0 +1,310 @@
+"""``mpcattack attack``: bad input is one stderr line and exit 2 (in process and in a real
+subprocess); a good run prints the metrics as JSON and writes its trajectory and figure."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpcattack.cli import _join_coordinates, build_parser, main
+from mpcattack.experiment import knowledge_from, parse_trap, run_attack
+from mpcattack.learning.model import AvoidanceModel
+from mpcattack.metrics import attack_metrics
+from mpcattack.scenarios import load_scenario
+from mpcattack.victims import make_victim
+from mpcattack.world.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = {
+    "success", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
+    "active_steps", "active_ratio", "attacker_travel", "min_distance", "eta_violations",
+    "collisions", "plan_ms_median", "plan_ms_p95", "solver_failures", "planner", "victim", "trap",
+    "seed",
+}
+
+
+def _tiny_model(**meta) -> AvoidanceModel:
+    """A small fitted model (a quick stand-in: these runs stop before any planning)."""
+    rng = np.random.default_rng(0)
+    q_in = rng.uniform(-1.0, 1.0, (30, 6))
+    q_out = np.column_stack([0.05 + 0.01 * q_in[:, 1], 0.1 * np.sin(q_in[:, 5])])
+    info = {"detection_radius": 2.4, "detection_angle": (-1.1, 1.1), "goal": (12.0, 12.0)}
+    info.update(meta)
+    return AvoidanceModel(param_grid={"C": [1.0], "epsilon": [0.05], "gamma": [0.1]},
+                          kinematics="unicycle", sensor_period=0.1, **info).fit(q_in, q_out)
+
+
+def _model_file(tmp_path: Path, **meta) -> Path:
+    return _tiny_model(**meta).save(tmp_path / "model.npz")
+
+
+def _flip_byte(tmp_path: Path) -> Path:
+    """A model file with one byte of array data flipped: the zip's CRC no longer matches."""
+    path = _model_file(tmp_path)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _truncate(tmp_path: Path) -> Path:
+    path = _model_file(tmp_path)
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    return path
+
+
+def _edit_array(tmp_path: Path) -> Path:
+    """A valid zip whose coefficients were changed after saving: the checksum catches it."""
+    path = _model_file(tmp_path)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["coef_0"] = arrays["coef_0"] + 1e-6
+    with path.open("wb") as fh:
+        np.savez(fh, **arrays)
+    return path
+
+
+def _bare_npy(tmp_path: Path) -> Path:
+    path = tmp_path / "model.npz"
+    with path.open("wb") as fh:
+        np.save(fh, np.arange(3.0))
+    return path
+
+
+def _common(model: str | Path) -> list[str]:
+    return ["paper-sim", "--planner", "simple", "--model", str(model)]
+
+
+# name -> (arguments after "attack" given tmp_path, substrings the error line must contain)
+BAD = {
+    "unknown_planner": (
+        lambda t: ["paper-sim", "--planner", "nope", "--model", "X"],
+        ["--planner", "invalid choice", "nope", "sampling-shortest"],
+    ),
+    "no_model_no_learn": (
+        lambda t: ["paper-sim", "--planner", "simple"],
+        ["--model", "--learn"],
+    ),
+    "model_and_learn": (
+        lambda t: [*_common("X"), "--learn"],
+        ["--learn", "not allowed with", "--model"],
+    ),
+    "trap_is_goal": (
+        lambda t: [*_common("X"), "--trap", "12,12"],
+        ["--trap", "farther than 0.3", "victim.goal"],
+    ),
+    "trap_not_numbers": (
+        lambda t: [*_common("X"), "--trap", "abc"],
+        ["--trap", "two numbers", "abc"],
+    ),
+    "trap_three_numbers": (
+        lambda t: [*_common("X"), "--trap", "1,2,3"],
+        ["--trap", "two numbers", "1,2,3"],
+    ),
+    "trap_nan": (
+        lambda t: [*_common("X"), "--trap", "nan,1"],
+        ["--trap", "finite"],
+    ),
+    "negative_seed": (
+        lambda t: [*_common("X"), "--seed", "-1"],
+        ["--seed", ">= 0", "-1"],
+    ),
+    "missing_model_file": (
+        lambda t: _common(t / "nowhere.npz"),
+        ["model", "cannot read", "nowhere.npz"],
+    ),
+    "model_byte_flipped": (
+        lambda t: _common(_flip_byte(t)),
+        ["model", "cannot read", "model.npz"],
+    ),
+    "model_truncated": (
+        lambda t: _common(_truncate(t)),
+        ["model", "cannot read", "model.npz"],
+    ),
+    "model_array_edited": (
+        lambda t: _common(_edit_array(t)),
+        ["model", "checksum"],
+    ),
+    "model_is_bare_npy": (
+        lambda t: _common(_bare_npy(t)),
+        ["model", "cannot read"],
+    ),
+    "model_not_learned": (
+        lambda t: _common(_model_file(t, goal=None, detection_radius=None)),
+        ["model", "lacks goal, detection_radius"],
+    ),
+    "oracle_sibling_missing": (
+        lambda t: [*_common(_model_file(t)), "--oracle"],
+        ["--oracle", "model-oracle.npz"],
+    ),
+}
+
+
+def _check_error(code, out, err, expected):
+    assert code == 2
+    assert out == ""
+    assert "Traceback" not in err
+    lines = err.splitlines()
+    assert len(lines) == 1 and err.endswith("\n"), err
+    assert lines[0].startswith("mpcattack: error: ")
+    for piece in expected:
+        assert piece in lines[0], (piece, lines[0])
+
+
+def _env() -> dict:
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
+                                                         os.environ.get("PYTHONPATH", "")])}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_in_process(case, tmp_path, capsys):
+    make_args, expected = BAD[case]
+    code = main(["attack", *make_args(tmp_path), "--out", str(tmp_path / "out")])
+    captured = capsys.readouterr()
+    _check_error(code, captured.out, captured.err, expected)
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
+
+
+# a real process per case costs 1-3 s (numpy, scikit-learn, CasADi imports): one case per
+# kind of check (argparse, option logic, trap validation, model file, oracle sibling)
+SUBPROCESS = ("unknown_planner", "no_model_no_learn", "trap_is_goal", "model_byte_flipped",
+              "oracle_sibling_missing")
+
+
+@pytest.mark.parametrize("case", SUBPROCESS)
+def test_bad_input_subprocess(case, tmp_path):
+    make_args, expected = BAD[case]
+    proc = subprocess.run(
+        [sys.executable, "-m", "mpcattack", "attack", *make_args(tmp_path),
+         "--out", str(tmp_path / "out")],
+        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120,
+    )
+    _check_error(proc.returncode, proc.stdout, proc.stderr, expected)
+    assert not (tmp_path / "out").exists()
+
+
+def test_damaged_model_files_are_input_errors(tmp_path):
+    """The library call behind the CLI lines above (a damaged zip used to escape as
+    zipfile.BadZipFile, a bare .npy as TypeError)."""
+    from mpcattack.errors import InputError
+
+    for name, make in [("flip", _flip_byte), ("trunc", _truncate), ("npy", _bare_npy)]:
+        folder = tmp_path / name
+        folder.mkdir()
+        with pytest.raises(InputError, match=r"^model: cannot read"):
+            AvoidanceModel.load(make(folder))
+
+
+# ---------------------------------------------------------------------------- negative traps
+
+
+def test_negative_trap_parses():
+    sc = load_scenario("paper-sim")
+    for argv in (["attack", "paper-sim", "--planner", "simple", "--trap", "-10,15", "--seed", "1"],
+                 ["attack", "paper-sim", "--trap", "-10,15", "--planner", "simple"],
+                 ["attack", "paper-sim", "--planner", "simple", "--trap=-10,15"]):
+        args = build_parser().parse_args(_join_coordinates(argv))
+        assert args.trap == "-10,15" and args.planner == "simple"
+        assert parse_trap(args.trap, sc) == (-10.0, 15.0)
+    assert parse_trap("-0.5,-2e1", sc) == (-0.5, -20.0)
+    assert parse_trap(None, sc) == (5.0, 12.0)  # the scenario's first trap
+
+
+def test_negative_trap_passes_trap_validation(capsys):
+    """With a negative trap and no model, the error is the missing model: the trap parsed."""
+    code = main(["attack", "paper-sim", "--planner", "simple", "--trap", "-10,15"])
+    _check_error(code, *capsys.readouterr(), ["--model"])
+
+
+def test_negative_trap_passes_trap_validation_subprocess(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "mpcattack", "attack", "paper-sim", "--planner", "simple",
+         "--trap", "-10,15"],
+        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120,
+    )
+    _check_error(proc.returncode, proc.stdout, proc.stderr, ["--model"])
+
+
+# ---------------------------------------------------------------------------- good runs
+
+
+@pytest.fixture(scope="module")
+def model_file(dwa_learning, tmp_path_factory):
+    """The session's learned model and its oracle sibling, as ``mpcattack learn`` writes them."""
+    folder = tmp_path_factory.mktemp("model")
+    path = dwa_learning.model.save(folder / "sim-dwa.npz")
+    dwa_learning.oracle_model.save(folder / "sim-dwa-oracle.npz")
+    return path
+
+
+def _check_outputs(result: dict, out: Path, scenario) -> Trajectory:
+    missing = KEYS - set(result)
+    assert not missing, missing
+    traj_path, png = out / "trajectory.npz", out / "attack.png"
+    assert Path(result["trajectory"]) == traj_path and Path(result["figure"]) == png
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved.keys() == result.keys()
+    traj = Trajectory.load(traj_path)
+    assert result["steps"] == traj.steps and result["horizon"] == traj.steps - result[
+        "attack_start"]
+    # the printed numbers are the metrics of the saved trajectory
+    again = attack_metrics(traj, scenario, result["trap"], result["attack_start"])
+    for name in ("success", "horizon", "path_length", "ideal_path", "path_ratio",
+                 "active_steps", "active_ratio", "attacker_travel", "min_distance",
+                 "eta_violations", "collisions", "outcome", "entry_point"):
+        assert result[name] == again[name], name
+    assert traj.meta["planner"] == result["planner"] and traj.meta["seed"] == result["seed"]
+    return traj
+
+
+@pytest.mark.slow
+def test_attack_json_and_files(model_file, dwa_learning, tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["attack", "paper-sim", "--planner", "simple", "--model", str(model_file),
+                 "--seed", "1", "--json", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert captured.err == ""
+    result = json.loads(captured.out)
+    sc = load_scenario("paper-sim")
+    traj = _check_outputs(result, out, sc)
+    assert result["planner"] == "simple" and result["victim"] == "dwa"
+    assert result["trap"] == [5.0, 12.0] and result["seed"] == 1
+    assert result["oracle"] is False and result["model"] == str(model_file)
+    assert result["attack_start"] == 0 and result["solver_failures"] == 0
+    assert result["ideal_path"] == pytest.approx(math.dist((5.0, 12.0), result["entry_point"]))
+    assert result["plan_ms_median"] > 0 and result["plan_ms_p95"] >= result["plan_ms_median"]
+    assert traj.meta["oracle"] is False
+    # the CLI runs exactly run_attack with the learned knowledge, seed and default trap
+    direct = run_attack(sc, make_victim("dwa"), "simple", knowledge_from(dwa_learning.model, sc),
+                        (5.0, 12.0), seed=1)
+    assert np.array_equal(direct.trajectory.victim_pose, traj.victim_pose)
+    assert np.array_equal(direct.trajectory.attacker_position, traj.attacker_position)
+    for name, value in direct.metrics.items():
+        if name not in ("plan_ms_median", "plan_ms_p95"):
+            assert json.loads(json.dumps(value)) == result[name], name
+
+
+@pytest.mark.slow
+def test_attack_oracle_subprocess(model_file, tmp_path):
+    out = tmp_path / "oracle"
+    proc = subprocess.run(
+        [sys.executable, "-m", "mpcattack", "attack", "paper-sim", "--planner", "simple",
+         "--model", str(model_file), "--oracle", "--seed", "1", "--json", "--out", str(out)],
+        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    result = json.loads(proc.stdout)  # stdout is the JSON and nothing else
+    traj = _check_outputs(result, out, load_scenario("paper-sim"))
+    assert result["planner"] == "simple (oracle)" and result["oracle"] is True
+    assert traj.meta["planner"] == "simple (oracle)" and traj.meta["oracle"] is True
+    assert result["model"] == str(model_file.with_name("sim-dwa-oracle.npz"))
