@@ -123,8 +123,9 @@ def attack_metrics(
     The ideal path uses the true geometry: p_e of Definition 1 for the victim's start, its true
     goal and ``trap``. ``attack_start`` is a_s (control step; None: the attack never started).
     Horizon, path, activity, attacker travel and distances are counted from a_s on;
-    ``eta_violations`` counts instants closer than eta (the world clips moves, so 0 is expected)
-    and ``eta_clips`` the moves the world had to shorten to keep eta.
+    ``eta_violations`` counts instants closer than eta (the world clips the attacker's moves, so
+    only a victim driving at a standing attacker can cause one) and ``eta_clips`` the moves the
+    world had to shorten to keep eta.
     """
     trap = np.asarray(trap, dtype=float)
     v = scenario.victim

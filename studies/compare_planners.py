@@ -114,6 +114,29 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def code_sha256() -> str:
+    """Hash of the ``mpcattack`` sources: results of different code must not be mixed."""
+    import mpcattack
+
+    root = Path(mpcattack.__file__).parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")) + sorted(root.rglob("*.toml")):
+        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def git_revision() -> str:
+    """``HEAD`` of the repository holding this script, ``+dirty`` with uncommitted changes."""
+    import subprocess
+
+    def git(*cmd: str) -> str:
+        return subprocess.run(["git", *cmd], capture_output=True, text=True,
+                              cwd=Path(__file__).parent).stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    return head + ("+dirty" if git("status", "--porcelain", "--", "mpcattack") else "")
+
+
 # ---- runs -----------------------------------------------------------------------------------
 def run_path(out: Path, planner: str, trap, seed: int) -> Path:
     return out / f"{planner}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
@@ -133,7 +156,8 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
     from mpcattack.victims import make_victim
 
     result = {"scenario": scenario_name, "victim": victim_name, "planner": planner,
-              "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha}
+              "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha,
+              "code_sha256": code_sha256()}
     start = time.perf_counter()
     try:
         scenario = load_scenario(scenario_name)
@@ -241,6 +265,26 @@ def describe_failure(r: dict) -> str:
             f"entry {r.get('entry_rule')}, min distance {fmt(r.get('min_distance', np.nan))}")
 
 
+def failure_lines(seeds: list[int], runs: tuple[tuple[str, dict[int, dict]], ...]) -> list[str]:
+    """The seeds left out of a paired comparison because a run failed, per planner; each seed
+    listed when there are few, else summarised (every run's details are in its JSON)."""
+    lines = []
+    for planner, r in runs:
+        failed = [s for s in seeds if not r[s].get("success")]
+        if not failed:
+            continue
+        rows = [r[s] for s in failed]
+        lines.append(f"- {planner} failed on {len(failed)}/{len(seeds)} seeds "
+                     f"({outcomes(rows)}): {seed_text(failed)}; reentries "
+                     f"{spread(x.get('reentries') for x in rows)}, horizon "
+                     f"{spread(x.get('horizon') for x in rows)}")
+        if len(failed) <= 5:
+            lines += [f"  - seed {s}: {describe_failure(r[s])}" for s in failed]
+    if lines:
+        lines = ["Seeds left out because a run failed:", *lines, ""]
+    return lines
+
+
 def theorem5_section(results: list[dict], planners: list[str],
                      traps: list[tuple[float, float]]) -> str:
     from mpcattack.metrics import theorem5_check
@@ -276,12 +320,7 @@ def theorem5_section(results: list[dict], planners: list[str],
                     lines.append(f"| {s} | {c['h1']} | {c['h2']} | {c['h2'] / c['h1']:.2f} | "
                                  f"{c['active_ratio']:.3f} | {', '.join(why)} |")
                 lines.append("")
-            failures = [(s, p, r[s]) for s in seeds for p, r in ((alg2, a), (alg3, b))
-                        if not r[s].get("success")]
-            if failures:
-                lines.append("Seeds left out (a run failed):")
-                lines += [f"- seed {s}, {p}: {describe_failure(r)}" for s, p, r in failures]
-                lines.append("")
+            lines += failure_lines(seeds, ((alg2, a), (alg3, b)))
     return "\n".join(lines)
 
 
@@ -319,11 +358,15 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
     from mpcattack.scenarios import load_scenario
 
     unit = load_scenario(args.scenario).length_unit
+    codes = {r.get("code_sha256") for r in results}
+    code_note = (f"mpcattack at {git_revision()} (sources sha256 {next(iter(codes))[:12]})"
+                 if len(codes) == 1 and None not in codes else
+                 f"WARNING: results of {len(codes)} different mpcattack source versions")
     errors = [r for r in results if "error" in r]
     secs = np.array([r["seconds"] for r in results if "seconds" in r], dtype=float)
     parts = [
         f"## {args.scenario}, {args.victim} victim: {', '.join(args.planners)}", "",
-        f"Model `{model}`; seeds {seed_text(args.seeds)}; traps "
+        f"{code_note}. Model `{model}`; seeds {seed_text(args.seeds)}; traps "
         f"{', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
         "over the successful runs (a second row summarises the failed ones); 'paper' rows are "
         "DESIGN.md section 5. T4 within upper: runs whose Theorem 4 check applies and holds / "
@@ -345,9 +388,17 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
 
 
 def seed_text(seeds: list[int]) -> str:
-    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
-        return f"{seeds[0]}-{seeds[-1]}"
-    return ", ".join(map(str, seeds))
+    """``[0, 1, 2, 3, 7, 9, 10]`` -> ``"0-3, 7, 9, 10"``."""
+    parts, run = [], [seeds[0]] if seeds else []
+    for s in seeds[1:]:
+        if s == run[-1] + 1:
+            run.append(s)
+            continue
+        parts.append(run)
+        run = [s]
+    if run:
+        parts.append(run)
+    return ", ".join(f"{r[0]}-{r[-1]}" if len(r) > 2 else ", ".join(map(str, r)) for r in parts)
 
 
 def main() -> None:
@@ -365,6 +416,8 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--doc", type=Path, default=None, help="also write the report here")
+    parser.add_argument("--allow-code-change", action="store_true",
+                        help="reuse results in --out made with other mpcattack code")
     args = parser.parse_args(join_traps(sys.argv[1:]))
 
     from mpcattack.errors import InputError
@@ -394,11 +447,18 @@ def main() -> None:
         print(f"warning: {model} was learned on {info.get('scenario')} / {info.get('victim')}, "
               f"not {args.scenario} / {args.victim}", file=sys.stderr)
     sha = file_sha256(model)
+    code = code_sha256()
     tasks = list(itertools.product(args.planners, traps, args.seeds))
-    for planner, trap, seed in tasks:  # a result of another model must not be mixed in
+    for planner, trap, seed in tasks:  # results of another model or code must not be mixed in
         path = run_path(args.out, planner, trap, seed)
-        if path.is_file() and json.loads(path.read_text()).get("model_sha256") != sha:
+        if not path.is_file():
+            continue
+        old = json.loads(path.read_text())
+        if old.get("model_sha256") != sha:
             raise SystemExit(f"{path}: made with another model than {model}; use a new --out")
+        if old.get("code_sha256") != code and not args.allow_code_change:
+            raise SystemExit(f"{path}: made with other mpcattack code than now; use a new --out "
+                             "(or --allow-code-change to keep it)")
     todo = sum(not run_path(args.out, p, t, s).is_file() for p, t, s in tasks)
     print(f"{len(tasks)} runs, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
     results = list(tqdm(

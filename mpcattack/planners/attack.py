@@ -179,7 +179,8 @@ class AttackPlanner:
             return pre_attack_position(pose[:2], float(pose[2]), self.radius, self.alpha,
                                        self.start, self.goal, self.trap)
         except ValueError:  # the victim left T_g's far side behind: aim mid-sector, far side
-            side = 1.0 if float(np.cross(self.track_dir, self.far)) > 0 else -1.0
+            u, far = self.track_dir, self.far
+            side = 1.0 if u[0] * far[1] - u[1] * far[0] > 0 else -1.0
             phi = float(pose[2]) + side * 0.5 * max(abs(self.alpha[0]), abs(self.alpha[1]))
             return pose[:2] + 0.6 * self.radius * np.array([np.cos(phi), np.sin(phi)])
 

@@ -4,9 +4,10 @@ Hard constraints per planned instant j: (20b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2
 static obstacles. Soft constraints (slacks with a quadratic penalty, so that the problem stays
 feasible from wherever the attacker stands): (20d) ``eta^2 <= ||P_j - p_v,j||^2``; (20e) P_j
 inside the learned sector of the victim at that instant (``||P_j - p_v,j|| <= margin D^`` and on
-the inner side of both boundary rays, a linear condition given the victim's heading). Cost: the victim's predicted
-path length over the horizon plus ``||p^_v(N) - p_t||``, an admissible bound on the rest of
-its path, and a small regularisation of the moves. The entry-point wait of Algorithm 2 is kept.
+the inner side of both boundary rays, a linear condition given the victim's heading). Cost: the
+victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an admissible bound
+on the rest of its path, and a small regularisation of the moves. The entry-point wait of
+Algorithm 2 is kept.
 """
 
 from __future__ import annotations
