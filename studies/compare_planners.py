@@ -126,15 +126,38 @@ def code_sha256() -> str:
 
 
 def git_revision() -> str:
-    """``HEAD`` of the repository holding this script, ``+dirty`` with uncommitted changes."""
+    """Where ``mpcattack`` is imported from and the ``HEAD`` of its checkout (``+dirty`` with
+    uncommitted changes to it)."""
     import subprocess
 
-    def git(*cmd: str) -> str:
-        return subprocess.run(["git", *cmd], capture_output=True, text=True,
-                              cwd=Path(__file__).parent).stdout.strip()
+    import mpcattack
 
-    head = git("rev-parse", "--short", "HEAD") or "unknown"
-    return head + ("+dirty" if git("status", "--porcelain", "--", "mpcattack") else "")
+    root = Path(mpcattack.__file__).parent
+
+    def git(*cmd: str) -> str:
+        try:
+            return subprocess.run(["git", *cmd], capture_output=True, text=True,
+                                  cwd=root).stdout.strip()
+        except OSError:
+            return ""
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown revision"
+    return f"{root.parent} at {head}" + ("+dirty" if git("status", "--porcelain", ".") else "")
+
+
+def load_model(path: str | Path, max_sector_deg: float | None):
+    """The model at ``path``; with ``max_sector_deg`` a learned sector alpha^ wider than that is
+    narrowed about its centre to that width (a labelled study option, not the paper's method)."""
+    from mpcattack.learning.model import AvoidanceModel
+
+    model = AvoidanceModel.load(path)
+    if max_sector_deg is not None and model.detection_angle is not None:
+        lo, hi = (float(a) for a in model.detection_angle)
+        width = np.radians(max_sector_deg) - 1e-9
+        if hi - lo > width:
+            mid = 0.5 * (lo + hi)
+            model.detection_angle = (mid - 0.5 * width, mid + 0.5 * width)
+    return model
 
 
 # ---- runs -----------------------------------------------------------------------------------
@@ -143,7 +166,8 @@ def run_path(out: Path, planner: str, trap, seed: int) -> Path:
 
 
 def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
-             planner: str, trap: tuple[float, float], seed: int, out: Path) -> dict:
+             max_sector_deg: float | None, planner: str, trap: tuple[float, float], seed: int,
+             out: Path) -> dict:
     """One attack run's metrics (kept in ``out``; an existing file is returned as it is)."""
     path = run_path(out, planner, trap, seed)
     if path.is_file():
@@ -151,17 +175,19 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
         if "error" not in old:
             return old
     from mpcattack.experiment import knowledge_from, run_attack
-    from mpcattack.learning.model import AvoidanceModel
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
     result = {"scenario": scenario_name, "victim": victim_name, "planner": planner,
               "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha,
-              "code_sha256": code_sha256()}
+              "max_sector_deg": max_sector_deg, "code_sha256": code_sha256()}
     start = time.perf_counter()
     try:
         scenario = load_scenario(scenario_name)
-        knowledge = knowledge_from(AvoidanceModel.load(model_path))
+        model = load_model(model_path, max_sector_deg)
+        result["detection_angle_used_deg"] = [float(np.degrees(a))
+                                              for a in model.detection_angle]
+        knowledge = knowledge_from(model)
         metrics = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
                              seed=seed).metrics
         result.update(metrics)
@@ -359,6 +385,11 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
 
     unit = load_scenario(args.scenario).length_unit
     codes = {r.get("code_sha256") for r in results}
+    used = {tuple(r["detection_angle_used_deg"]) for r in results
+            if "detection_angle_used_deg" in r}
+    clip_note = "" if args.max_sector_deg is None else (
+        f" with its learned sector narrowed to at most {args.max_sector_deg:g} deg (alpha^ used: "
+        + ", ".join(f"[{lo:.1f}, {hi:.1f}] deg" for lo, hi in sorted(used)) + ")")
     code_note = (f"mpcattack at {git_revision()} (sources sha256 {next(iter(codes))[:12]})"
                  if len(codes) == 1 and None not in codes else
                  f"WARNING: results of {len(codes)} different mpcattack source versions")
@@ -366,7 +397,7 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
     secs = np.array([r["seconds"] for r in results if "seconds" in r], dtype=float)
     parts = [
         f"## {args.scenario}, {args.victim} victim: {', '.join(args.planners)}", "",
-        f"{code_note}. Model `{model}`; seeds {seed_text(args.seeds)}; traps "
+        f"{code_note}. Model `{model}`{clip_note}; seeds {seed_text(args.seeds)}; traps "
         f"{', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
         "over the successful runs (a second row summarises the failed ones); 'paper' rows are "
         "DESIGN.md section 5. T4 within upper: runs whose Theorem 4 check applies and holds / "
@@ -416,6 +447,9 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--doc", type=Path, default=None, help="also write the report here")
+    parser.add_argument("--max-sector-deg", type=float, default=None,
+                        help="narrow a learned sector alpha^ wider than this (deg) about its "
+                        "centre before use (labelled; default: use alpha^ as learned)")
     parser.add_argument("--allow-code-change", action="store_true",
                         help="reuse results in --out made with other mpcattack code")
     args = parser.parse_args(join_traps(sys.argv[1:]))
@@ -440,9 +474,7 @@ def main() -> None:
         raise SystemExit(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
     model = ensure_model(args)
-    from mpcattack.learning.model import AvoidanceModel
-
-    info = AvoidanceModel.load(model).info
+    info = load_model(model, None).info
     if (info.get("scenario"), info.get("victim")) != (args.scenario, args.victim):
         print(f"warning: {model} was learned on {info.get('scenario')} / {info.get('victim')}, "
               f"not {args.scenario} / {args.victim}", file=sys.stderr)
@@ -456,6 +488,8 @@ def main() -> None:
         old = json.loads(path.read_text())
         if old.get("model_sha256") != sha:
             raise SystemExit(f"{path}: made with another model than {model}; use a new --out")
+        if old.get("max_sector_deg") != args.max_sector_deg:
+            raise SystemExit(f"{path}: made with another --max-sector-deg; use a new --out")
         if old.get("code_sha256") != code and not args.allow_code_change:
             raise SystemExit(f"{path}: made with other mpcattack code than now; use a new --out "
                              "(or --allow-code-change to keep it)")
@@ -463,7 +497,8 @@ def main() -> None:
     print(f"{len(tasks)} runs, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
-            delayed(run_case)(args.scenario, args.victim, str(model), sha, p, t, s, args.out)
+            delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
+                              p, t, s, args.out)
             for p, t, s in tasks),
         total=len(tasks), desc="attack runs"))
     text = report(results, args, model, traps)

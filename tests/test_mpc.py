@@ -72,3 +72,69 @@ def test_infeasible_step_falls_back_and_is_counted(dwa_learning):
     u = p.attack_move(d)
     assert p.solver_failures == 1
     assert np.all(np.isfinite(u)) and np.hypot(*u) <= SC.attacker.max_speed * (1 + 1e-9)
+
+
+class _LinearVictim:
+    """A victim whose response is linear in the attacker's position: it drives at a constant
+    velocity ``c`` and is pushed by ``K (p_v - p_a)`` per period, its heading fixed."""
+
+    c = np.array([0.04, 0.045])
+    K = np.array([[0.05, 0.01], [-0.01, 0.04]])
+
+
+def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
+    """With a linear victim (heading fixed), mpc-p1's open-loop optimum is the solution of the
+    same problem posed by hand in cvxpy: path length + terminal distance + move regularisation,
+    the speed limit and the sector (a cone and two half-planes for a fixed heading). The soft
+    constraints are made stiff (penalty 1e8) so that they act as the hand problem's hard ones;
+    eta is inactive at the optimum (checked)."""
+    import casadi as ca
+    import cvxpy as cp
+
+    from mpcattack.planners.mpc_p1 import MPCP1, SECTOR_MARGIN
+
+    lin = _LinearVictim()
+
+    class LinearMPC(MPCP1):
+        def victim_step(self):
+            pose, vel, pa = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("pa", 2)
+            push = ca.mtimes(ca.DM(lin.K), pose[:2] - pa)
+            nxt = ca.vertcat(pose[:2] + ca.DM(lin.c) + push, pose[2])
+            return ca.Function("lin", [pose, vel, pa], [nxt, vel])
+
+    N = 6
+    tight = {"ipopt.tol": 1e-10, "ipopt.acceptable_iter": 1000}
+    p = LinearMPC(TRAP, horizon=N, max_iter=500, centres=None, penalty=1e8,
+                  solver_options=tight)
+    p.reset(SC, knowledge_from(dwa_learning.model))
+    pose0, vel0 = np.array([8.5, 8.5, np.pi / 4]), np.array([0.6, 0.0, 0.0])
+    c, s = np.cos(pose0[2]), np.sin(pose0[2])
+    pa0 = pose0[:2] + np.array([[c, -s], [s, c]]) @ [1.2, -0.6]  # 1.34 m at -27 deg: in A_d
+    par = np.concatenate([pose0, vel0, pa0])
+    plan0 = np.tile(pa0[:, None], (1, N))
+    sol = p._solver(x0=p._guess(plan0, par), p=par, lbg=p._lbg, ubg=p._ubg)
+    assert p._solver.stats()["success"]
+    plan = np.asarray(sol["x"]).ravel()[: 2 * N].reshape(N, 2).T
+
+    P = cp.Variable((2, N))
+    x, prev, moves, cons = [pose0[:2]], pa0, [], []
+    lo, hi = (SECTOR_MARGIN * a for a in p.alpha)
+    th = pose0[2]
+    r_hi, r_lo = (np.array([np.cos(th + a), np.sin(th + a)]) for a in (hi, lo))
+    for j in range(N):
+        rel = P[:, j] - x[j]
+        cons += [cp.norm(P[:, j] - prev) <= p.reach,
+                 cp.norm(rel) <= SECTOR_MARGIN * p.radius,
+                 r_hi[0] * rel[1] - r_hi[1] * rel[0] <= 0,
+                 r_lo[0] * rel[1] - r_lo[1] * rel[0] >= 0]
+        x.append(x[-1] + lin.c + lin.K @ (x[-1] - P[:, j]))
+        moves.append(P[:, j] - prev)
+        prev = P[:, j]
+    path = sum(cp.norm(x[j + 1] - x[j]) for j in range(N))
+    reg = p.regularisation * sum(cp.sum_squares(u) for u in moves) / (p.reach**2 * N)
+    hand = cp.Problem(cp.Minimize(path + cp.norm(x[-1] - np.asarray(TRAP)) + reg), cons)
+    hand.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    assert abs(float(sol["f"]) - hand.value) < 1e-6
+    np.testing.assert_allclose(plan, P.value, atol=1e-4)
+    victim = np.array([xj.value if hasattr(xj, "value") else xj for xj in x[:-1]])
+    assert np.all(np.hypot(*(P.value.T - victim).T) > p.eta + 1e-3)  # eta inactive

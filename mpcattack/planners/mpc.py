@@ -1,10 +1,11 @@
 """Receding-horizon attack through the learned surrogate: the machinery of ``mpc-p1``/``mpc-p2``.
 
 At each decision the attacker plans its positions ``P_1..P_N`` at the next N sensor instants.
-The victim is rolled out through the CasADi surrogate from its predicted state at the next
-instant (``Decision.next_pose``, the reaction to where the attacker is now): ``x_0`` is that
-state and ``x_{j+1} = f^(x_j, P_{j+1})``. A subclass states its constraints and cost on
-``(P, x)``; this class builds the NLP once per run (SX graph, ``expand=True``), solves it with
+The victim follows the CasADi surrogate from its predicted state at the next instant
+(``Decision.next_pose``, the reaction to where the attacker is now): ``x_0`` is that state and
+``x_{j+1} = f^(x_j, P_{j+1})``, imposed as equality constraints on victim-state variables
+(multiple shooting). A subclass states its constraints and cost on ``(P, x)``; this class
+builds the NLP once per run (SX graph, ``expand=True``), solves it with
 IPOPT or CasADi's SQP method, warm-starts each solve from the last plan shifted by one
 instant (primal and dual), and executes the first move.
 
@@ -45,7 +46,8 @@ class RecedingHorizon(SamplingShortest):
     surrogate (None: all); ``solver`` "ipopt" or "sqp"; ``hessian`` "exact" or
     "limited-memory"; ``max_iter`` per solve; ``penalty`` the weight of the squared slacks of
     the soft constraints (:meth:`soft_constraints`, dimensionless), so the problem is feasible
-    from wherever the attacker stands; ``regularisation`` of the squared moves.
+    from wherever the attacker stands; ``regularisation`` of the squared moves;
+    ``warm_start`` from the last plan and duals; ``solver_options`` extra nlpsol options.
     """
 
     name = "mpc"
@@ -53,7 +55,7 @@ class RecedingHorizon(SamplingShortest):
     def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
-                 warm_start: bool = True) -> None:
+                 warm_start: bool = True, solver_options: dict | None = None) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
@@ -67,6 +69,7 @@ class RecedingHorizon(SamplingShortest):
         self.centres, self.regularisation = centres, regularisation
         self.max_iter, self.penalty = max_iter, penalty
         self.warm_start = warm_start
+        self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
     def constraints(self, P, x, pa_now) -> list[tuple[ca.SX, float, float]]:
@@ -118,44 +121,65 @@ class RecedingHorizon(SamplingShortest):
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan
         self._duals: dict | None = None
 
+    def victim_step(self) -> ca.Function:
+        """The prediction model the plan is optimised through: ``(pose, vel, p_a) ->
+        (next_pose, next_vel)`` one sensor period ahead (the learned surrogate)."""
+        return self.plan_predictor.surrogate.step
+
     def _build(self) -> None:
-        N, f = self.horizon, self.plan_predictor.surrogate.step
-        P = ca.SX.sym("P", 2, N)
+        """Multiple shooting: the victim states ``X`` (6, N) are decision variables tied to the
+        surrogate by equality constraints, which keeps the problem far better conditioned than
+        rolling the victim out inside the cost (single shooting)."""
+        N, f = self.horizon, self.victim_step()
+        P, X = ca.SX.sym("P", 2, N), ca.SX.sym("X", 6, N)
         par = ca.SX.sym("par", 8)  # pose0 (3), vel0 (3), attacker now (2)
-        pose, vel, pa_now = par[:3], par[3:6], par[6:8]
-        x = [pose]
-        for j in range(N):
-            pose, vel = f(pose, vel, P[:, j])
-            x.append(pose)
+        pa_now = par[6:8]
+        states = [par[:6]] + [X[:, j] for j in range(N)]
+        x = [st[:3] for st in states]
+        defects = [X[:, j] - ca.vertcat(*f(states[j][:3], states[j][3:], P[:, j]))
+                   for j in range(N)]
         hard, soft = self.constraints(P, x, pa_now), self.soft_constraints(P, x, pa_now)
         S = ca.SX.sym("S", len(soft))  # slack of each soft constraint
-        g = ca.vertcat(*[c[0] for c in hard], *[c[0] - S[i] for i, c in enumerate(soft)])
-        self._lbg = np.array([c[1] for c in hard + soft], dtype=float)
-        self._ubg = np.array([c[2] for c in hard + soft], dtype=float)
-        self._n_hard = len(hard)
+        g = ca.vertcat(*[c[0] for c in hard], *[c[0] - S[i] for i, c in enumerate(soft)],
+                       *defects)
+        zeros = np.zeros(6 * N)
+        self._lbg = np.concatenate([[c[1] for c in hard + soft], zeros]).astype(float)
+        self._ubg = np.concatenate([[c[2] for c in hard + soft], zeros]).astype(float)
+        self._n_hard, self._n_soft = len(hard), len(soft)
         reg = self.regularisation * sum(ca.sumsqr(u) for u in self.moves(P, pa_now)) / (
             self.reach**2 * N)
         J = self.cost(P, x, pa_now) + reg + self.penalty * ca.sumsqr(S)
-        self._soft = ca.Function("soft", [ca.vec(P), par], [ca.vertcat(*[c[0] for c in soft])])
-        nlp = {"x": ca.vertcat(ca.vec(P), S), "p": par, "f": J, "g": g}
+        self._soft = ca.Function("soft", [ca.vec(P), ca.vec(X), par],
+                                 [ca.vertcat(*[c[0] for c in soft])])
+        pose, vel, rollout = par[:3], par[3:6], []  # the initial guess's states
+        for j in range(N):
+            pose, vel = f(pose, vel, P[:, j])
+            rollout.append(ca.vertcat(pose, vel))
+        self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.horzcat(*rollout))])
+        nlp = {"x": ca.vertcat(ca.vec(P), ca.vec(X), S), "p": par, "f": J, "g": g}
         if self.solver_name == "ipopt":
             opts = {**_IPOPT, "ipopt.max_iter": self.max_iter,
                     "ipopt.hessian_approximation": self.hessian}
-            self._solver = ca.nlpsol("mpc", "ipopt", nlp, {**opts, "expand": True})
+            self._solver = ca.nlpsol("mpc", "ipopt", nlp,
+                                     {**opts, **self.solver_options, "expand": True})
         else:
             opts = {**_SQP, "max_iter": self.max_iter, "hessian_approximation": self.hessian}
-            self._solver = ca.nlpsol("mpc", "sqpmethod", nlp, {**opts, "expand": True})
+            self._solver = ca.nlpsol("mpc", "sqpmethod", nlp,
+                                     {**opts, **self.solver_options, "expand": True})
 
     def initial_plan(self, d: Decision) -> NDArray[np.float64]:
         """No plan yet: hold the attacker's offset in the victim's frame over the horizon."""
         return self.plan_predictor.hold_offset(d.next_pose, d.next_vel, d.attacker,
                                                self.horizon)
 
-    def _slacks(self, plan: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
-        """The least slacks that make ``plan`` meet the soft constraints."""
-        e = np.asarray(self._soft(plan.T.ravel(), par)).ravel()
-        n = self._n_hard
-        return e - np.clip(e, self._lbg[n:], self._ubg[n:])
+    def _guess(self, plan: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
+        """Decision vector for ``plan`` (2, N): the plan, its victim rollout (no defects) and
+        the least slacks that make it meet the soft constraints."""
+        p = plan.T.ravel()
+        states = np.asarray(self._rollout(p, par)).ravel()
+        e = np.asarray(self._soft(p, states, par)).ravel()
+        n, m = self._n_hard, self._n_soft
+        return np.concatenate([p, states, e - np.clip(e, self._lbg[n:n + m], self._ubg[n:n + m])])
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         par = np.concatenate([d.next_pose, d.next_vel, d.attacker])
@@ -168,8 +192,8 @@ class RecedingHorizon(SamplingShortest):
             lam = (self._duals or {}) if self.warm_start else {}
             if not self.warm_start:
                 guess = self.initial_plan(d)
-        x0 = np.concatenate([guess.T.ravel(), self._slacks(guess, par)])
-        sol = self._solver(x0=x0, p=par, lbg=self._lbg, ubg=self._ubg, **lam)
+        sol = self._solver(x0=self._guess(guess, par), p=par, lbg=self._lbg, ubg=self._ubg,
+                           **lam)
         stats = self._solver.stats()
         self.iterations.append(int(stats.get("iter_count", -1)))
         self.solve_status.append(str(stats.get("return_status", "")))
