@@ -60,14 +60,21 @@ def _features(pose, vel, p_a, goal):
 
 
 def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
-    """CasADi functions of the learned model; ``sharpness`` = D^ / (sigmoid width)."""
+    """CasADi functions of the learned model; ``sharpness`` = D^ / (sigmoid width).
+
+    The gate is a product of half-plane sigmoids, which describes sectors up to 180 deg. An
+    inferred sector wider than that (a true half-plane sector estimated a few degrees wide) is
+    gated as the half-plane centred on it: slightly conservative for the planner, never wrong
+    about the side.
+    """
     needed = ("detection_radius", "detection_angle", "goal", "sensor_period")
     missing = [name for name in needed if getattr(model, name) is None]
     if missing:
         raise ValueError(f"model: needs {', '.join(missing)} for the surrogate")
     lo, hi = model.detection_angle
     if hi - lo > np.pi:
-        raise ValueError("model.detection_angle: sector wider than 180 deg cannot be gated")
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - np.pi / 2, mid + np.pi / 2
     D, T = float(model.detection_radius), float(model.sensor_period)
     goal = ca.DM(model.goal)
     pose, vel, p_a = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("p_a", 2)

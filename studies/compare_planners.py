@@ -236,7 +236,8 @@ def spread(values) -> str:
         return "-"
     if v.min() == v.max():
         return fmt(v[0])
-    return f"{fmt(np.median(v))} ({fmt(v.min())}-{fmt(v.max())})"
+    sep = " to " if v.min() < 0 else "-"
+    return f"{fmt(np.median(v))} ({fmt(v.min())}{sep}{fmt(v.max())})"
 
 
 def outcomes(runs: list[dict]) -> str:

@@ -314,11 +314,18 @@ def test_step_at_a_hand_point(model, sur, sur_holonomic, kinematics):
 
 
 # ---- construction ------------------------------------------------------------------------------
-def test_sector_wider_than_180_deg_is_refused(model):
-    with pytest.raises(ValueError, match="180"):
-        to_casadi(replace(model, detection_angle=(-1.7, 1.7)))
-    with pytest.raises(ValueError, match="180"):
-        to_casadi(replace(model, detection_angle=(-0.5, 2.8)))
+def test_sector_wider_than_180_deg_is_gated_as_its_half_plane(model):
+    """A sector wider than 180 deg gets exactly the gate of the half-plane centred on it."""
+    rng = np.random.default_rng(5)
+    pose = np.column_stack([rng.uniform(-2, 2, (50, 2)), rng.uniform(-3, 3, 50)])
+    p_a = place(pose, rng.uniform(0.2, 3.0, 50), rng.uniform(-np.pi, np.pi, 50))
+    for lo, hi in [(-1.7, 1.7), (-0.5, 2.8)]:
+        mid = 0.5 * (lo + hi)
+        (wide,) = run(to_casadi(replace(model, detection_angle=(lo, hi))).gate, pose, p_a)
+        half = to_casadi(replace(model, detection_angle=(mid - np.pi / 2, mid + np.pi / 2)))
+        (expected,) = run(half.gate, pose, p_a)
+        np.testing.assert_allclose(wide, expected, rtol=0, atol=1e-12)
+        assert wide.max() > 0.99 and wide.min() < 0.01  # both sides are sampled
 
 
 def test_half_plane_sector_is_accepted(model):
