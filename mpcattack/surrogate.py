@@ -80,8 +80,6 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     pose, vel, p_a = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("p_a", 2)
     x, h, g, r, dist = _features(pose, vel, p_a, goal)
     q = ca.vertcat(*[_expansion(e, x) for e in model.expansions_])
-    if model.residual:  # the expansions hold Q_out minus persistence (see AvoidanceModel)
-        q = q + vel[:2] * T
 
     k = sharpness / D
     ray_hi = ca.vertcat(ca.cos(pose[2] + hi), ca.sin(pose[2] + hi))

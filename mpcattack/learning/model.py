@@ -63,7 +63,6 @@ class AvoidanceModel:
     detection_angle: tuple[float, float] | None = None  # alpha^ (rad)
     goal: tuple[float, float] | None = None  # p^_g
     sensor_period: float | None = None  # T~, s
-    residual: bool = True  # fit Q_out minus persistence (v T~, omega T~); needs sensor_period
     info: dict[str, Any] = field(default_factory=dict)  # how it was learned
     expansions_: list[RBFExpansion] = field(default_factory=list)
     hyperparameters_: list[dict[str, float]] = field(default_factory=list)
@@ -76,7 +75,6 @@ class AvoidanceModel:
         if len(x) != len(y) or y.ndim != 2 or y.shape[1] != len(Q_OUT):
             raise ValueError(f"q_out: expected shape ({len(x)}, {len(Q_OUT)}), got {y.shape}")
         self.turn_limit_ = float(np.max(np.abs(y[:, 1])))
-        y = y - self.persistence(q_in)
         if len(x) < 2 * self.cv:
             raise ValueError(f"q_in: need at least {2 * self.cv} samples, got {len(x)}")
         xs = StandardScaler().fit(x)
@@ -102,24 +100,12 @@ class AvoidanceModel:
             ))
         return self
 
-    def persistence(self, q_in: ArrayLike) -> NDArray[np.float64]:
-        """What Q_out would be if the victim kept its speed and turn rate, (n, 2): the part the
-        SVRs do not have to learn when ``residual`` is set (zeros otherwise). An RBF expansion
-        is poor at a linear trend such as ``delta_theta ~ omega T~``, and the reaction to the
-        attacker is the smaller remainder."""
-        q = np.atleast_2d(np.asarray(q_in, dtype=float))
-        if not self.residual:
-            return np.zeros((len(q), 2))
-        if self.sensor_period is None:
-            raise ValueError("sensor_period: a residual model needs the sensor period")
-        return q[:, 1:3] * self.sensor_period
-
     def predict(self, q_in: ArrayLike) -> NDArray[np.float64]:
         """Q_out (n, 2) for Q_in (n, 6)."""
         if not self.expansions_:
             raise RuntimeError("AvoidanceModel is not fitted")
         x = feature_map(q_in)
-        return np.column_stack([e(x) for e in self.expansions_]) + self.persistence(q_in)
+        return np.column_stack([e(x) for e in self.expansions_])
 
     @property
     def n_support_vectors(self) -> list[int]:
@@ -130,8 +116,7 @@ class AvoidanceModel:
         with weights refit by least squares to the full model on its own centres and SVs."""
         out = AvoidanceModel(**{k: getattr(self, k) for k in (
             "param_grid", "cv", "random_state", "kinematics", "detection_radius",
-            "detection_angle", "goal", "sensor_period", "residual", "turn_limit_")},
-            info=dict(self.info))
+            "detection_angle", "goal", "sensor_period", "turn_limit_")}, info=dict(self.info))
         for e in self.expansions_:
             w = np.sqrt(e.scale)
             k = min(n_centres, len(e.coef))
@@ -170,7 +155,7 @@ class AvoidanceModel:
             "goal": None if self.goal is None else list(self.goal),
             "sensor_period": self.sensor_period, "hyperparameters": self.hyperparameters_,
             "cv": self.cv, "random_state": self.random_state, "info": self.info,
-            "turn_limit": self.turn_limit_, "residual": self.residual,
+            "turn_limit": self.turn_limit_,
         }
 
     @staticmethod
@@ -220,7 +205,6 @@ class AvoidanceModel:
             else tuple(meta["detection_angle"]),
             goal=None if meta["goal"] is None else tuple(meta["goal"]),
             sensor_period=meta["sensor_period"], info=meta["info"],
-            residual=bool(meta.get("residual", False)),  # absent from files written before it
         )
         model.hyperparameters_ = meta["hyperparameters"]
         model.turn_limit_ = meta.get("turn_limit")  # absent from files written before it
