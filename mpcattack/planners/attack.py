@@ -25,7 +25,7 @@ velocities (length/s); the world clips them to mu, to eta and out of static obst
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -77,7 +77,11 @@ class AttackPlanner:
         self.start = np.asarray(scenario.victim.start, dtype=float)  # watched, not learned
         self.entry = entry_point(self.start, self.goal, self.trap)
         self.d_te = float(np.hypot(*(self.trap - self.entry.position)))
-        self.predictor = Predictor(knowledge.model)
+        # the surrogate's sector gate and go-to-goal fallback use what the planner knows (the
+        # true D, alpha, goal in oracle mode), not what the model file carries
+        self.model = replace(knowledge.model, detection_radius=self.radius,
+                             detection_angle=self.alpha, goal=tuple(self.goal))
+        self.predictor = Predictor(self.model)
         self.tracker = VictimTracker(knowledge.model.kinematics, scenario)
         self.statics = np.array([[*o.position, o.radius] for o in scenario.obstacles],
                                 dtype=float).reshape(-1, 3)

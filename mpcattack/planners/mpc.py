@@ -123,7 +123,7 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
-        model = self.knowledge.model
+        model = self.model
         if self.centres is not None and max(model.n_support_vectors) > self.centres:
             model = model.compress(self.centres, random_state=self.seed)
         self.plan_predictor = Predictor(model)
