@@ -32,15 +32,19 @@ def oracle_path(model_path: str | Path) -> Path:
 
 
 def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
-                   oracle: bool = False) -> Knowledge:
+                   oracle: bool = False, victim: Victim | None = None) -> Knowledge:
     """What the planner may use. ``oracle``: the true D, alpha and goal of ``scenario`` with
-    ``model`` (then the model fitted on ground-truth states) — an upper bound, labelled."""
+    ``model`` (then the model fitted on ground-truth states) — an upper bound, labelled. With
+    ``victim`` as well, one-step predictions come from that true victim (``VictimOracle``)."""
     if oracle:
         if scenario is None:
             raise ValueError("scenario: the oracle needs the true victim parameters")
+        from mpcattack.planners.prediction import VictimOracle
+
         v = scenario.victim
+        predictor = None if victim is None else VictimOracle(scenario, victim)
         return Knowledge(np.asarray(v.goal, dtype=float), v.detection_radius,
-                         tuple(v.detection_angle), model, oracle=True)
+                         tuple(v.detection_angle), model, oracle=True, predictor=predictor)
     needed = {"goal": model.goal, "detection_radius": model.detection_radius,
               "detection_angle": model.detection_angle}
     missing = [k for k, val in needed.items() if val is None]
@@ -72,7 +76,8 @@ def run_attack(
     trap = np.asarray(trap, dtype=float)
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
     traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(max_steps)
-    label = agent.name + (" (oracle)" if knowledge.oracle else "")
+    label = agent.name + (" (oracle victim)" if knowledge.predictor is not None
+                          else " (oracle)" if knowledge.oracle else "")
     traj.meta.update(planner=label, attack_start=agent.attack_start)
     metrics = attack_metrics(
         traj, scenario, trap, agent.attack_start, agent.plan_ms,

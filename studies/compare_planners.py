@@ -167,7 +167,7 @@ def run_path(out: Path, planner: str, trap, seed: int) -> Path:
 
 def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
              max_sector_deg: float | None, planner: str, trap: tuple[float, float], seed: int,
-             out: Path) -> dict:
+             out: Path, oracle: str = "none") -> dict:
     """One attack run's metrics (kept in ``out``; an existing file is returned as it is)."""
     path = run_path(out, planner, trap, seed)
     if path.is_file():
@@ -180,14 +180,16 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
 
     result = {"scenario": scenario_name, "victim": victim_name, "planner": planner,
               "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha,
-              "max_sector_deg": max_sector_deg, "code_sha256": code_sha256()}
+              "max_sector_deg": max_sector_deg, "code_sha256": code_sha256(), "oracle": oracle}
     start = time.perf_counter()
     try:
         scenario = load_scenario(scenario_name)
         model = load_model(model_path, max_sector_deg)
         result["detection_angle_used_deg"] = [float(np.degrees(a))
                                               for a in model.detection_angle]
-        knowledge = knowledge_from(model)
+        knowledge = (knowledge_from(model) if oracle == "none" else knowledge_from(
+            model, scenario, oracle=True,
+            victim=make_victim(victim_name) if oracle == "victim" else None))
         metrics = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
                              seed=seed).metrics
         result.update(metrics)
@@ -451,6 +453,9 @@ def main() -> None:
     parser.add_argument("--max-sector-deg", type=float, default=None,
                         help="narrow a learned sector alpha^ wider than this (deg) about its "
                         "centre before use (labelled; default: use alpha^ as learned)")
+    parser.add_argument("--oracle", choices=["none", "params", "victim"], default="none",
+                        help="labelled upper bounds: 'params' hands the planners the true D, "
+                             "alpha and goal; 'victim' also predicts with the true victim")
     parser.add_argument("--allow-code-change", action="store_true",
                         help="reuse results in --out made with other mpcattack code")
     args = parser.parse_args(join_traps(sys.argv[1:]))
@@ -499,7 +504,7 @@ def main() -> None:
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
             delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
-                              p, t, s, args.out)
+                              p, t, s, args.out, args.oracle)
             for p, t, s in tasks),
         total=len(tasks), desc="attack runs"))
     text = report(results, args, model, traps)

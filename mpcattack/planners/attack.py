@@ -81,7 +81,7 @@ class AttackPlanner:
         # true D, alpha, goal in oracle mode), not what the model file carries
         self.model = replace(knowledge.model, detection_radius=self.radius,
                              detection_angle=self.alpha, goal=tuple(self.goal))
-        self.predictor = Predictor(self.model)
+        self.predictor = knowledge.predictor or Predictor(self.model)
         self.tracker = VictimTracker(knowledge.model.kinematics, scenario)
         self.statics = np.array([[*o.position, o.radius] for o in scenario.obstacles],
                                 dtype=float).reshape(-1, 3)

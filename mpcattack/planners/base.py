@@ -41,6 +41,7 @@ class Knowledge:
     detection_angle: tuple[float, float] | None = None  # alpha^ (rad)
     model: Any = None  # f^, the learned avoidance model
     oracle: bool = False
+    predictor: Any = None  # replaces the surrogate's one-step prediction (VictimOracle: studies)
 
 
 @runtime_checkable

@@ -1,4 +1,5 @@
-"""Batch prediction of the victim's next state through the learned surrogate.
+"""Batch prediction of the victim's next state: through the learned surrogate, or (studies only,
+labelled) through the true victim.
 
 The sampling planners and the MPC planners predict through the same CasADi surrogate
 (``mpcattack.surrogate.to_casadi``), so a comparison between them measures the planners, not two
@@ -11,8 +12,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpcattack.geometry import wrap_angle
 from mpcattack.learning.model import AvoidanceModel
+from mpcattack.scenarios.model import Scenario
 from mpcattack.surrogate import Surrogate, to_casadi
+from mpcattack.victims.base import Victim, VictimState
+from mpcattack.world.perception import perceived
+from mpcattack.world.simulator import advance_victim, static_obstacles
 
 
 def body_offsets(pose: NDArray, points: NDArray) -> NDArray:
@@ -29,17 +35,18 @@ def from_body(poses: NDArray, offsets: NDArray) -> NDArray:
                                            s * offsets[:, 0] + c * offsets[:, 1]])
 
 
-class Predictor:
+class BatchPredictor:
     """``step(pose, vel, p_a)``: the victim one sensor period ahead for each attacker position.
 
     ``pose`` (3,) and ``vel`` (3,) are one victim state, ``p_a`` (n, 2) candidate attacker
-    positions; returns next poses (n, 3) and next velocity states (n, 3).
+    positions; returns next poses (n, 3) and next velocity states (n, 3). A subclass implements
+    the row-wise :meth:`step_many`.
     """
 
-    def __init__(self, model: AvoidanceModel, sharpness: float = 20.0) -> None:
-        self.model = model
-        self.surrogate: Surrogate = to_casadi(model, sharpness)
-        self._maps: dict[int, ca.Function] = {}
+    def step_many(
+        self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        raise NotImplementedError
 
     def step(
         self, pose: ArrayLike, vel: ArrayLike, p_a: ArrayLike
@@ -48,18 +55,6 @@ class Predictor:
         n = len(pa)
         return self.step_many(np.tile(np.asarray(pose, dtype=float), (n, 1)),
                               np.tile(np.asarray(vel, dtype=float), (n, 1)), pa)
-
-    def step_many(
-        self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Row-wise: victims (n, 3), (n, 3) against attackers (n, 2) -> next (n, 3), (n, 3)."""
-        pa = np.atleast_2d(np.asarray(p_a, dtype=float))
-        n = len(pa)
-        if n not in self._maps:
-            self._maps[n] = self.surrogate.step.map(n)
-        poses, vels = self._maps[n](np.asarray(poses, dtype=float).T,
-                                    np.asarray(vels, dtype=float).T, pa.T)
-        return np.asarray(poses).T.reshape(n, 3), np.asarray(vels).T.reshape(n, 3)
 
     def hold_offset(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
                     n: int) -> NDArray[np.float64]:
@@ -73,3 +68,66 @@ class Predictor:
             out.append(from_body(pose, offset)[0])
             pose, vel = self.step_many(pose, vel, out[-1][None])
         return np.array(out).T
+
+
+class Predictor(BatchPredictor):
+    """Through the learned surrogate (``mpcattack.surrogate.to_casadi``)."""
+
+    def __init__(self, model: AvoidanceModel, sharpness: float = 20.0) -> None:
+        self.model = model
+        self.surrogate: Surrogate = to_casadi(model, sharpness)
+        self._maps: dict[int, ca.Function] = {}
+
+    def step_many(
+        self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Row-wise: victims (n, 3), (n, 3) against attackers (n, 2) -> next (n, 3), (n, 3)."""
+        pa = np.atleast_2d(np.asarray(p_a, dtype=float))
+        n = len(pa)
+        if n not in self._maps:
+            self._maps[n] = self.surrogate.step.map(n)
+        poses, vels = self._maps[n](np.asarray(poses, dtype=float).T,
+                                    np.asarray(vels, dtype=float).T, pa.T)
+        return np.asarray(poses).T.reshape(n, 3), np.asarray(vels).T.reshape(n, 3)
+
+
+class VictimOracle(BatchPredictor):
+    """The true victim as the predictor: an upper bound for studies, never for an attack run
+    that claims to be learned. Each row is the victim stepped for one sensor period against an
+    attacker at ``p_a`` (and the static obstacles), exactly as the simulator steps it."""
+
+    def __init__(self, scenario: Scenario, victim: Victim) -> None:
+        self.sc, self.victim = scenario, victim
+        victim.reset(scenario.victim, scenario.timing.control_period)
+        self.statics = static_obstacles(scenario)
+
+    def step_many(
+        self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        sc, kin = self.sc, self.victim.kinematics
+        dt, period = sc.timing.control_period, sc.timing.sensor_period
+        out_pose, out_vel = [], []
+        for pose, vel, pa in zip(np.asarray(poses, dtype=float), np.asarray(vels, dtype=float),
+                                 np.atleast_2d(np.asarray(p_a, dtype=float)), strict=True):
+            speed, turn = vel[0], vel[1]
+            if kin == "unicycle":
+                control = np.array([speed, turn])
+            else:  # a holonomic victim's velocity along its motion direction
+                control = speed * np.array([np.cos(pose[2]), np.sin(pose[2])])
+            state = VictimState(pose[:2].copy(), float(pose[2]), control)
+            obstacles = np.vstack([self.statics, [*pa, sc.attacker.radius]])
+            for _ in range(sc.timing.sensor_every):
+                seen = perceived(obstacles, state.position, state.heading, sc.victim)
+                u = np.asarray(self.victim.step(state, seen), dtype=float)
+                state = advance_victim(state, u, dt, kin, sc.victim.apf.heading_rate)
+            moved = state.position - pose[:2]
+            if kin == "unicycle":
+                new_speed, new_turn = float(state.control[0]), float(state.control[1])
+                heading = state.heading
+            else:
+                new_speed = float(np.hypot(*moved)) / period
+                heading = float(np.arctan2(moved[1], moved[0])) if new_speed > 0 else pose[2]
+                new_turn = float(wrap_angle(heading - pose[2])) / period
+            out_pose.append([*state.position, heading])
+            out_vel.append([new_speed, new_turn, (new_speed - speed) / period])
+        return np.array(out_pose), np.array(out_vel)

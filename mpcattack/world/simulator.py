@@ -134,16 +134,23 @@ class Simulator:
         )
 
     def _advance(self, state: VictimState, control: NDArray[np.float64], dt: float) -> VictimState:
-        if self.victim.kinematics == "unicycle":
-            x, y, th = unicycle_step([*state.position, state.heading], control, dt)
-            return VictimState(np.array([x, y]), float(th), control)
-        # A holonomic body needs no heading to move, but its sensor sector is aimed along the
-        # motion: the sensor turns towards the velocity direction at most apf.heading_rate, so
-        # the sector does not flick in and out around an obstacle at its edge.
-        position = holonomic_step(state.position, control, dt)
-        heading = state.heading
-        if float(np.hypot(control[0], control[1])) > 1e-9:
-            turn = wrap_angle(np.arctan2(control[1], control[0]) - heading)
-            limit = self.scenario.victim.apf.heading_rate * dt
-            heading = float(wrap_angle(heading + np.clip(turn, -limit, limit)))
-        return VictimState(position, heading, control)
+        return advance_victim(state, control, dt, self.victim.kinematics,
+                              self.scenario.victim.apf.heading_rate)
+
+
+def advance_victim(state: VictimState, control: NDArray[np.float64], dt: float, kinematics: str,
+                   heading_rate: float) -> VictimState:
+    """The victim's state after applying ``control`` for ``dt`` s."""
+    if kinematics == "unicycle":
+        x, y, th = unicycle_step([*state.position, state.heading], control, dt)
+        return VictimState(np.array([x, y]), float(th), control)
+    # A holonomic body needs no heading to move, but its sensor sector is aimed along the
+    # motion: the sensor turns towards the velocity direction at most ``heading_rate``, so
+    # the sector does not flick in and out around an obstacle at its edge.
+    position = holonomic_step(state.position, control, dt)
+    heading = state.heading
+    if float(np.hypot(control[0], control[1])) > 1e-9:
+        turn = wrap_angle(np.arctan2(control[1], control[0]) - heading)
+        limit = heading_rate * dt
+        heading = float(wrap_angle(heading + np.clip(turn, -limit, limit)))
+    return VictimState(position, heading, control)

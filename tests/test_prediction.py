@@ -1,0 +1,46 @@
+"""The true-victim predictor (studies' oracle) reproduces the simulator step for step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpcattack.planners.prediction import VictimOracle
+from mpcattack.scenarios import load_scenario
+from mpcattack.victims import make_victim
+from mpcattack.world.simulator import Simulator
+
+
+class _Standing:
+    """An attacker that stands just beside the victim's straight path, so the victim reacts."""
+
+    name = "standing"
+
+    def reset(self, scenario, knowledge):
+        pass
+
+    def step(self, observation):
+        return np.zeros(2)
+
+
+@pytest.mark.parametrize("victim", ["dwa", "apf"])
+def test_victim_oracle_matches_the_simulated_victim(victim):
+    sc = load_scenario("paper-sim")
+    sc = type(sc)(**{**sc.__dict__, "attacker": type(sc.attacker)(
+        **{**sc.attacker.__dict__, "start": (3.0, 3.6)})})
+    traj = Simulator(sc, make_victim(victim), _Standing(), seed=0).run(max_steps=150)
+    oracle = VictimOracle(sc, make_victim(victim))
+    pose, control = traj.victim_pose, traj.victim_control
+    reacted = 0
+    for k in range(1, traj.steps - 1):
+        if victim == "dwa":
+            vel = np.array([*control[k - 1], 0.0])
+        else:  # holonomic: speed along the motion direction, which is the recorded heading
+            vel = np.array([np.hypot(*control[k - 1]), 0.0, 0.0])
+            if not np.isclose(np.arctan2(control[k - 1][1], control[k - 1][0]), pose[k, 2]):
+                continue  # the sensor heading still lags the motion: not the oracle's state
+        nxt, _ = oracle.step(pose[k], vel, traj.attacker_position[k])
+        np.testing.assert_allclose(nxt[0, :2], pose[k + 1, :2], atol=1e-12)
+        reacted += int(abs(control[k, 1] if victim == "dwa" else
+                           np.arctan2(control[k, 1], control[k, 0]) - np.pi / 4) > 0.05)
+    assert reacted > 10  # the comparison covered steps where the victim swerved
