@@ -104,18 +104,6 @@ class RecedingHorizon(SamplingShortest):
         return [(ca.sumsqr(P[:, j] - x[j][:2]) / eta_max**2, (self.eta / eta_max) ** 2, 1.0)
                 for j in range(self.horizon)]
 
-    def terminal(self, pose) -> ca.SX:
-        """``||p_v(N) - p_t||`` plus ``heading_weight * D^ * (1 - cos e)``, e the angle between
-        the victim's final heading and the trap direction: a victim that ends the horizon
-        turned past the trap (its goal behind it) turns back to its goal afterwards."""
-        to_trap = ca.DM(self.trap) - pose[:2]
-        dist = self.soft_norm(to_trap)
-        w = getattr(self, "heading_weight", 0.0)
-        if not w:
-            return dist
-        cos_e = (ca.cos(pose[2]) * to_trap[0] + ca.sin(pose[2]) * to_trap[1]) / dist
-        return dist + w * self.radius * (1 - cos_e)
-
     @staticmethod
     def soft_norm(v, eps: float = 1e-6):
         return ca.sqrt(ca.sumsqr(v) + eps**2)
