@@ -22,10 +22,6 @@ SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the
 class MPCP1(RecedingHorizon):
     name = "mpc-p1"
 
-    def __init__(self, trap, seed: int = 0, reenter: bool = False, **options) -> None:
-        super().__init__(trap, seed, **options)
-        self.reenter_outside = reenter
-
     def constraints(self, P, x, pa_now):
         return self.common_constraints(P, x, pa_now)
 
@@ -43,11 +39,6 @@ class MPCP1(RecedingHorizon):
     def cost(self, P, x, pa_now):
         path = sum(self.soft_norm(x[j + 1][:2] - x[j][:2]) for j in range(self.horizon))
         return path + self.soft_norm(x[-1][:2] - ca.DM(self.trap))
-
-    def attack_move(self, d):
-        if self.reenter_outside and not self.in_sector(d.next_pose, d.attacker):
-            return self.reenter(d)
-        return super().attack_move(d)
 
 
 __all__ = ["MPCP1"]

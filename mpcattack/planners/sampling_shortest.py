@@ -8,11 +8,6 @@ the descent set A^f_a: candidates with d^_vt(k+1) <= d_vt(k) (lines 13-18). The 
 candidate of least d^_vt(k+1) (line 20); with an empty descent set the least-bad admissible
 candidate is taken (``no_descent`` counts those decisions; the paper leaves the case open).
 Sampling uses the planner's seed.
-
-``lookahead`` L > 1 (an extension; L = 1 is the paper's line 20) scores each candidate by the
-victim's position L periods ahead, the attacker holding its candidate offset in the victim's
-body frame over the rollout: one period moves the victim by a few centimetres whatever the
-attacker does, so a one-step score separates candidates by millimetres, below the model's error.
 """
 
 from __future__ import annotations
@@ -21,7 +16,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.attack import AttackPlanner, Decision
-from mpcattack.planners.prediction import body_offsets, from_body
 
 
 def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: int) -> NDArray:
@@ -33,12 +27,6 @@ def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: in
 
 class SamplingShortest(AttackPlanner):
     name = "sampling-shortest"
-
-    def __init__(self, trap, seed: int = 0, lookahead: int = 1) -> None:
-        super().__init__(trap, seed)
-        if lookahead < 1:
-            raise ValueError(f"lookahead: must be an integer >= 1 (got {lookahead})")
-        self.lookahead = lookahead
 
     def on_reset(self) -> None:
         self.n = self.sc.attack.n_candidates
@@ -52,14 +40,9 @@ class SamplingShortest(AttackPlanner):
         if not ok.any():
             return self.reenter(d)
         cands = cands[ok]
-        poses, vels = self.predictor.step(d.next_pose, d.next_vel, cands)
+        poses, _ = self.predictor.step(d.next_pose, d.next_vel, cands)
         dist = self.trap_distance(poses[:, :2])
         descent = dist <= self.trap_distance(d.next_pose[:2])[0]
-        if self.lookahead > 1:
-            offsets = body_offsets(d.next_pose, cands)
-            for _ in range(self.lookahead - 1):
-                poses, vels = self.predictor.step_many(poses, vels, from_body(poses, offsets))
-            dist = self.trap_distance(poses[:, :2])
         if not descent.any():
             self.no_descent += 1
             descent[:] = True
