@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import check_error, run_cli
 
 from mpcattack.cli import _join_coordinates, build_parser, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
@@ -21,7 +19,6 @@ from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.trajectory import Trajectory
 
-ROOT = Path(__file__).resolve().parents[1]
 KEYS = {
     "success", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
     "active_steps", "active_ratio", "attacker_travel", "min_distance", "eta_violations",
@@ -147,28 +144,12 @@ BAD = {
 }
 
 
-def _check_error(code, out, err, expected):
-    assert code == 2
-    assert out == ""
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1 and err.endswith("\n"), err
-    assert lines[0].startswith("mpcattack: error: ")
-    for piece in expected:
-        assert piece in lines[0], (piece, lines[0])
-
-
-def _env() -> dict:
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
-                                                         os.environ.get("PYTHONPATH", "")])}
-
-
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_input_in_process(case, tmp_path, capsys):
     make_args, expected = BAD[case]
     code = main(["attack", *make_args(tmp_path), "--out", str(tmp_path / "out")])
     captured = capsys.readouterr()
-    _check_error(code, captured.out, captured.err, expected)
+    check_error(code, captured.out, captured.err, expected)
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
@@ -181,12 +162,8 @@ SUBPROCESS = ("unknown_planner", "no_model_no_learn", "trap_is_goal", "model_byt
 @pytest.mark.parametrize("case", SUBPROCESS)
 def test_bad_input_subprocess(case, tmp_path):
     make_args, expected = BAD[case]
-    proc = subprocess.run(
-        [sys.executable, "-m", "mpcattack", "attack", *make_args(tmp_path),
-         "--out", str(tmp_path / "out")],
-        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120,
-    )
-    _check_error(proc.returncode, proc.stdout, proc.stderr, expected)
+    proc = run_cli(["attack", *make_args(tmp_path), "--out", str(tmp_path / "out")], tmp_path)
+    check_error(proc.returncode, proc.stdout, proc.stderr, expected)
     assert not (tmp_path / "out").exists()
 
 
@@ -220,16 +197,12 @@ def test_negative_trap_parses():
 def test_negative_trap_passes_trap_validation(capsys):
     """With a negative trap and no model, the error is the missing model: the trap parsed."""
     code = main(["attack", "paper-sim", "--planner", "simple", "--trap", "-10,15"])
-    _check_error(code, *capsys.readouterr(), ["--model"])
+    check_error(code, *capsys.readouterr(), ["--model"])
 
 
 def test_negative_trap_passes_trap_validation_subprocess(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "mpcattack", "attack", "paper-sim", "--planner", "simple",
-         "--trap", "-10,15"],
-        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120,
-    )
-    _check_error(proc.returncode, proc.stdout, proc.stderr, ["--model"])
+    proc = run_cli(["attack", "paper-sim", "--planner", "simple", "--trap", "-10,15"], tmp_path)
+    check_error(proc.returncode, proc.stdout, proc.stderr, ["--model"])
 
 
 # ---------------------------------------------------------------------------- good runs
@@ -296,11 +269,8 @@ def test_attack_json_and_files(model_file, dwa_learning, tmp_path, capsys):
 @pytest.mark.slow
 def test_attack_oracle_subprocess(model_file, tmp_path):
     out = tmp_path / "oracle"
-    proc = subprocess.run(
-        [sys.executable, "-m", "mpcattack", "attack", "paper-sim", "--planner", "simple",
-         "--model", str(model_file), "--oracle", "--seed", "1", "--json", "--out", str(out)],
-        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300,
-    )
+    proc = run_cli(["attack", "paper-sim", "--planner", "simple", "--model", str(model_file),
+                    "--oracle", "--seed", "1", "--json", "--out", str(out)], tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     result = json.loads(proc.stdout)  # stdout is the JSON and nothing else

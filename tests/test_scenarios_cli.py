@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import check_error, run_cli
 
 from mpcattack.cli import main
 from mpcattack.metrics import path_length
@@ -148,43 +146,26 @@ BAD = {
 }
 
 
-def _check_error(code, out, err, expected):
-    assert code == 2
-    assert out == ""
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1 and err.endswith("\n"), err
-    assert lines[0].startswith("mpcattack: error: ")
-    for piece in expected:
-        assert piece in lines[0], (piece, lines[0])
-
-
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_input_in_process(case, tmp_path, capsys):
     make_args, expected = BAD[case]
     code = main(["simulate", *make_args(tmp_path), "--out", str(tmp_path / "out")])
     captured = capsys.readouterr()
-    _check_error(code, captured.out, captured.err, expected)
+    check_error(code, captured.out, captured.err, expected)
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_input_subprocess(case, tmp_path):
     make_args, expected = BAD[case]
-    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    env = {**os.environ, "PYTHONPATH": path}
-    proc = subprocess.run(
-        [sys.executable, "-m", "mpcattack", "simulate", *make_args(tmp_path),
-         "--out", str(tmp_path / "out")],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
-    )
-    _check_error(proc.returncode, proc.stdout, proc.stderr, expected)
+    proc = run_cli(["simulate", *make_args(tmp_path), "--out", str(tmp_path / "out")], tmp_path)
+    check_error(proc.returncode, proc.stdout, proc.stderr, expected)
 
 
 def test_bad_cli_option_is_one_line(capsys):
     assert main(["simulate", "paper-sim", "--seed", "-3"]) == 2
     captured = capsys.readouterr()
-    _check_error(2, captured.out, captured.err, ["--seed", ">= 0"])
+    check_error(2, captured.out, captured.err, ["--seed", ">= 0"])
     assert main(["nonsense"]) == 2
     assert len(capsys.readouterr().err.splitlines()) == 1
 

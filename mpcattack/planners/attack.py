@@ -119,7 +119,7 @@ class AttackPlanner:
             if self._entered(now.position):
                 self.phase, self.attack_start = "approach", observation.step
             else:
-                self.command = self._toward(p_a, self.wait_spot)
+                self.command = self.velocity_to(p_a, self.wait_spot)
                 return self.command
         tic = time.perf_counter()
         nxt_pose, nxt_vel = self.predictor.step(now.pose, now.vel, p_a)
@@ -128,7 +128,7 @@ class AttackPlanner:
             target = self._pre_attack(d.next_pose)
             if np.hypot(*(target - p_a)) <= self.reach:
                 self.phase = "attack"
-            self.command = self._toward(p_a, target)
+            self.command = self.velocity_to(p_a, target)
         else:
             self.command = np.asarray(self.attack_move(d), dtype=float)
         self.plan_ms.append(1e3 * (time.perf_counter() - tic))
@@ -142,7 +142,7 @@ class AttackPlanner:
     def reenter(self, d: Decision) -> NDArray[np.float64]:
         """Back toward the pre-attack position (the attacker has left the sector)."""
         self.reentries += 1
-        return self._toward(d.attacker, self._pre_attack(d.next_pose))
+        return self.velocity_to(d.attacker, self._pre_attack(d.next_pose))
 
     def in_sector(self, pose: ArrayLike, points: ArrayLike) -> NDArray[np.bool_] | bool:
         """Membership of ``points`` in the learned sector A^_d of a victim at ``pose``."""
@@ -166,7 +166,11 @@ class AttackPlanner:
 
     def velocity_to(self, p_a: NDArray[np.float64], target: ArrayLike) -> NDArray[np.float64]:
         """The velocity that reaches ``target`` in one sensor period (at most mu)."""
-        return self._toward(p_a, np.asarray(target, dtype=float))
+        delta = np.asarray(target, dtype=float) - p_a
+        dist = float(np.hypot(*delta))
+        if dist < 1e-12:
+            return np.zeros(2)
+        return delta / dist * min(self.mu, dist / self.period)
 
     # ---- internals ------------------------------------------------------------------------
     def _entered(self, victim: NDArray[np.float64]) -> bool:
@@ -187,10 +191,3 @@ class AttackPlanner:
             side = 1.0 if u[0] * far[1] - u[1] * far[0] > 0 else -1.0
             phi = float(pose[2]) + side * 0.5 * max(abs(self.alpha[0]), abs(self.alpha[1]))
             return pose[:2] + 0.6 * self.radius * np.array([np.cos(phi), np.sin(phi)])
-
-    def _toward(self, p_a: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
-        delta = target - p_a
-        dist = float(np.hypot(*delta))
-        if dist < 1e-12:
-            return np.zeros(2)
-        return delta / dist * min(self.mu, dist / self.period)

@@ -111,10 +111,7 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
-        model = self.model
-        if self.centres is not None and max(model.n_support_vectors) > self.centres:
-            model = model.compress(self.centres, random_state=self.seed)
-        self.plan_predictor = Predictor(model)
+        self.plan_predictor = Predictor.compressed(self.model, self.centres, self.seed)
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
         self._build()

@@ -78,6 +78,15 @@ class Predictor(BatchPredictor):
         self.surrogate: Surrogate = to_casadi(model, sharpness)
         self._maps: dict[int, ca.Function] = {}
 
+    @classmethod
+    def compressed(cls, model: AvoidanceModel, centres: int | None,
+                   random_state: int = 0) -> Predictor:
+        """Through ``model.compress(centres)`` when it has more support vectors per output
+        than ``centres`` (the size the optimisation-based planners plan with); None: all."""
+        if centres is not None and max(model.n_support_vectors) > centres:
+            model = model.compress(centres, random_state=random_state)
+        return cls(model)
+
     def step_many(
         self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
