@@ -112,7 +112,7 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     pa0 = pose0[:2] + np.array([[c, -s], [s, c]]) @ [1.2, -0.6]  # 1.34 m at -27 deg: in A_d
     par = np.concatenate([pose0, vel0, pa0])
     plan0 = np.tile(pa0[:, None], (1, N))
-    sol = p._solver(x0=p._guess(plan0, par), p=par, lbg=p._lbg, ubg=p._ubg)
+    sol = p._solver(x0=p._guess(plan0[None], par)[0], p=par, lbg=p._lbg, ubg=p._ubg)
     assert p._solver.stats()["success"]
     plan = np.asarray(sol["x"]).ravel()[: 2 * N].reshape(N, 2).T
 

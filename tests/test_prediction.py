@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpcattack.planners.prediction import VictimOracle
+from mpcattack.planners.prediction import BatchPredictor, VictimOracle
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator
@@ -44,3 +44,29 @@ def test_victim_oracle_matches_the_simulated_victim(victim):
         reacted += int(abs(control[k, 1] if victim == "dwa" else
                            np.arctan2(control[k, 1], control[k, 0]) - np.pi / 4) > 0.05)
     assert reacted > 10  # the comparison covered steps where the victim swerved
+
+
+class _Straight(BatchPredictor):
+    """A victim that ignores the attacker: constant speed along its heading, 0.5 per period."""
+
+    def step_many(self, poses, vels, p_a):
+        poses = np.array(poses, dtype=float)
+        poses[:, 0] += 0.5 * np.cos(poses[:, 2])
+        poses[:, 1] += 0.5 * np.sin(poses[:, 2])
+        return poses, np.asarray(vels, dtype=float)
+
+
+def test_pursue_offsets_heads_for_the_offset_at_most_reach_per_period():
+    pose, vel = np.array([0.0, 0.0, np.pi / 2]), np.zeros(3)  # driving up the y axis
+    attacker = np.array([3.0, 0.0])
+    # body offset (1, -1): one ahead, one to the right, i.e. world (1, y + 1) for a victim at y
+    plans = _Straight().pursue_offsets(pose, vel, attacker, [[1.0, -1.0], [0.0, 2.0]], 4, 1.0)
+    assert plans.shape == (2, 2, 4)
+    steps = np.diff(np.concatenate([attacker[:, None], plans[0]], axis=1), axis=1)
+    assert np.all(np.hypot(*steps) <= 1.0 + 1e-12)
+    # j = 0: the target is (1, 1), sqrt(5) away, so one full unit along (-2, 1)/sqrt(5)
+    np.testing.assert_allclose(plans[0][:, 0], attacker + np.array([-2.0, 1.0]) / np.sqrt(5))
+    # with no speed limit the attacker sits on the offset of the victim at each instant
+    free = _Straight().pursue_offsets(pose, vel, attacker, [[1.0, -1.0]], 4, np.inf)[0]
+    np.testing.assert_allclose(free, [[1.0] * 4, [1.0, 1.5, 2.0, 2.5]])
+    np.testing.assert_allclose(_Straight().hold_offset(pose, vel, [1.0, 1.0], 4), free)

@@ -47,7 +47,9 @@ class RecedingHorizon(SamplingShortest):
     "limited-memory"; ``max_iter`` per solve; ``penalty`` the weight of the squared slacks of
     the soft constraints (:meth:`soft_constraints`, dimensionless), so the problem is feasible
     from wherever the attacker stands; ``regularisation`` of the squared moves;
-    ``warm_start`` from the last plan and duals; ``solver_options`` extra nlpsol options.
+    ``warm_start`` from the last plan and duals; ``multistart``: also roll out plans that
+    head for a grid of offsets around the victim (:meth:`start_offsets`) and start the solver
+    from the one the objective rates best; ``solver_options`` extra nlpsol options.
     """
 
     name = "mpc"
@@ -55,7 +57,8 @@ class RecedingHorizon(SamplingShortest):
     def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
-                 warm_start: bool = True, solver_options: dict | None = None) -> None:
+                 warm_start: bool = True, multistart: bool = True,
+                 solver_options: dict | None = None) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
@@ -68,7 +71,7 @@ class RecedingHorizon(SamplingShortest):
         self.horizon, self.solver_name, self.hessian = horizon, solver, hessian
         self.centres, self.regularisation = centres, regularisation
         self.max_iter, self.penalty = max_iter, penalty
-        self.warm_start = warm_start
+        self.warm_start, self.multistart = warm_start, multistart
         self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
@@ -154,6 +157,7 @@ class RecedingHorizon(SamplingShortest):
             rollout.append(ca.vertcat(pose, vel))
         self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.horzcat(*rollout))])
         nlp = {"x": ca.vertcat(ca.vec(P), ca.vec(X), S), "p": par, "f": J, "g": g}
+        self._objective = ca.Function("objective", [nlp["x"], par], [J])
         if self.solver_name == "ipopt":
             opts = {**_IPOPT, "ipopt.max_iter": self.max_iter,
                     "ipopt.hessian_approximation": self.hessian}
@@ -169,28 +173,49 @@ class RecedingHorizon(SamplingShortest):
         return self.plan_predictor.hold_offset(d.next_pose, d.next_vel, d.attacker,
                                                self.horizon)
 
-    def _guess(self, plan: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
-        """Decision vector for ``plan`` (2, N): the plan, its victim rollout (no defects) and
-        the least slacks that make it meet the soft constraints."""
-        p = plan.T.ravel()
-        states = np.asarray(self._rollout(p, par)).ravel()
-        e = np.asarray(self._soft(p, states, par)).ravel()
+    def start_offsets(self) -> NDArray[np.float64]:
+        """Body-frame offsets (k, 2) of the extra starting plans: a grid over the distance
+        band and both halves of the learned sector."""
+        lo, hi = self.alpha
+        bearings = np.concatenate([f * np.array([lo, hi]) for f in (0.2, 0.45, 0.7)])
+        d = np.array([0.35, 0.55, 0.75]) * self.radius
+        b, r = np.meshgrid(bearings, d)
+        return np.column_stack([(r * np.cos(b)).ravel(), (r * np.sin(b)).ravel()])
+
+    def best_start(self, plans: list[NDArray], par: NDArray) -> tuple[int, NDArray]:
+        """Index and decision vector of the plan (2, N) with the lowest objective."""
+        guesses = self._guess(np.stack(plans), par)
+        costs = np.asarray(self._objective.map(len(plans))(guesses.T, par)).ravel()
+        i = int(np.argmin(costs))
+        return i, guesses[i]
+
+    def _guess(self, plans: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
+        """Decision vectors (k, n_x) for ``plans`` (k, 2, N): each plan, its victim rollout
+        (no defects) and the least slacks that make it meet the soft constraints."""
+        k = len(plans)
+        p = plans.transpose(0, 2, 1).reshape(k, -1)
+        states = np.asarray(self._rollout.map(k)(p.T, par)).T
+        e = np.asarray(self._soft.map(k)(p.T, states.T, par)).T
         n, m = self._n_hard, self._n_soft
-        return np.concatenate([p, states, e - np.clip(e, self._lbg[n:n + m], self._ubg[n:n + m])])
+        return np.hstack([p, states, e - np.clip(e, self._lbg[n:n + m], self._ubg[n:n + m])])
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         par = np.concatenate([d.next_pose, d.next_vel, d.attacker])
         if self._plan is not None and np.hypot(*(self._plan[:, 1] - d.attacker)) > self.reach:
             self._plan = None  # the attacker did not follow the plan: start afresh
-        if self._plan is None:
-            guess, lam = self.initial_plan(d), {}
+        if self._plan is None or not self.warm_start:
+            plans, lam = [self.initial_plan(d)], {}
         else:
-            guess = np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
-            lam = (self._duals or {}) if self.warm_start else {}
-            if not self.warm_start:
-                guess = self.initial_plan(d)
-        sol = self._solver(x0=self._guess(guess, par), p=par, lbg=self._lbg, ubg=self._ubg,
-                           **lam)
+            plans = [np.hstack([self._plan[:, 1:], self._plan[:, -1:]])]
+            lam = self._duals or {}
+        if self.multistart:  # a local solver keeps to its start: offer it other sides too
+            plans += list(self.plan_predictor.pursue_offsets(
+                d.next_pose, d.next_vel, d.attacker, self.start_offsets(), self.horizon,
+                self.reach))
+        i, x0 = self.best_start(plans, par)
+        if i:
+            lam = {}
+        sol = self._solver(x0=x0, p=par, lbg=self._lbg, ubg=self._ubg, **lam)
         stats = self._solver.stats()
         self.iterations.append(int(stats.get("iter_count", -1)))
         self.solve_status.append(str(stats.get("return_status", "")))

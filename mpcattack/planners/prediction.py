@@ -60,14 +60,28 @@ class BatchPredictor:
                     n: int) -> NDArray[np.float64]:
         """Attacker positions (2, n) that keep ``attacker``'s offset in the frame of the victim
         rolled out from ``pose``, ``vel`` (the initial guess of a horizon plan)."""
-        pose = np.asarray(pose, dtype=float)[None]
-        vel = np.asarray(vel, dtype=float)[None]
-        offset = body_offsets(pose[0], np.asarray(attacker, dtype=float)[None])
+        offset = body_offsets(np.asarray(pose, dtype=float),
+                              np.asarray(attacker, dtype=float)[None])
+        return self.pursue_offsets(pose, vel, attacker, offset, n, np.inf)[0]
+
+    def pursue_offsets(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
+                       offsets: ArrayLike, n: int, reach: float) -> NDArray[np.float64]:
+        """Plans (k, 2, n): for each body-frame offset (k, 2), the attacker heads from
+        ``attacker`` for that offset of the victim rolled out from ``pose``, ``vel`` (which
+        reacts to it), moving at most ``reach`` per sensor period."""
+        offsets = np.atleast_2d(np.asarray(offsets, dtype=float))
+        k = len(offsets)
+        poses = np.tile(np.asarray(pose, dtype=float), (k, 1))
+        vels = np.tile(np.asarray(vel, dtype=float), (k, 1))
+        p_a = np.tile(np.asarray(attacker, dtype=float), (k, 1))
         out = []
         for _ in range(n):
-            out.append(from_body(pose, offset)[0])
-            pose, vel = self.step_many(pose, vel, out[-1][None])
-        return np.array(out).T
+            delta = from_body(poses, offsets) - p_a
+            dist = np.maximum(np.hypot(delta[:, 0], delta[:, 1]), 1e-12)
+            p_a = p_a + delta * np.minimum(1.0, reach / dist)[:, None]
+            out.append(p_a)
+            poses, vels = self.step_many(poses, vels, p_a)
+        return np.stack(out, axis=2)
 
 
 class Predictor(BatchPredictor):
