@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mpcattack.experiment import knowledge_from
+from mpcattack.geometry import pre_attack_position
 from mpcattack.planners import make_planner
 from mpcattack.planners.attack import Decision
 from mpcattack.scenarios import load_scenario
@@ -60,6 +61,23 @@ def test_warm_start_cuts_iterations(dwa_learning):
                          d.attacker + u * 0.1)
         totals[warm] = sum(p.iterations[1:])  # the first solve is cold in both
     assert totals[True] < totals[False]
+
+
+@pytest.mark.parametrize("name", ["mpc-p1", "mpc-p2"])
+def test_attacker_outside_the_sector_reenters_without_solving(dwa_learning, name):
+    """From behind the victim (outside A^_d) the move heads for the eq. (21) pre-attack
+    position at full speed, is counted as a re-entry, and no NLP is solved."""
+    p = planner(dwa_learning, name)
+    d = decision(p, attacker_offset=(-1.5, 0.3))
+    assert not p.in_sector(d.next_pose, d.attacker)
+    u = p.attack_move(d)
+    target = pre_attack_position(d.next_pose[:2], float(d.next_pose[2]), p.radius, p.alpha,
+                                 p.start, p.goal, p.trap)
+    assert np.hypot(*(target - d.attacker)) > SC.attacker.max_speed * SC.timing.sensor_period
+    np.testing.assert_allclose(u, SC.attacker.max_speed * (target - d.attacker)
+                               / np.hypot(*(target - d.attacker)))
+    assert (p.reentries, p.iterations, p.solver_failures) == (1, [], 0)
+    assert len(p.attack_move(decision(p))) == 2 and len(p.iterations) == 1  # inside: solves
 
 
 def test_infeasible_step_falls_back_and_is_counted(dwa_learning):

@@ -49,7 +49,11 @@ class RecedingHorizon(SamplingShortest):
     from wherever the attacker stands; ``regularisation`` of the squared moves;
     ``warm_start`` from the last plan and duals; ``multistart``: also roll out plans that
     head for a grid of offsets around the victim (:meth:`start_offsets`) and start the solver
-    from the one the objective rates best; ``solver_options`` extra nlpsol options.
+    from the one the objective rates best; ``reenter``: an attacker outside the learned sector
+    heads back to the pre-attack position (eq. 21), as Algorithm 2 does, instead of solving
+    (from behind a victim the catch-up takes longer than the horizon, so every plan scores
+    the same and the solver's attacker trails the victim); ``solver_options`` extra nlpsol
+    options.
     """
 
     name = "mpc"
@@ -57,7 +61,7 @@ class RecedingHorizon(SamplingShortest):
     def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
-                 warm_start: bool = True, multistart: bool = True,
+                 warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  solver_options: dict | None = None) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
@@ -71,7 +75,7 @@ class RecedingHorizon(SamplingShortest):
         self.horizon, self.solver_name, self.hessian = horizon, solver, hessian
         self.centres, self.regularisation = centres, regularisation
         self.max_iter, self.penalty = max_iter, penalty
-        self.warm_start, self.multistart = warm_start, multistart
+        self.warm_start, self.multistart, self.reenter_outside = warm_start, multistart, reenter
         self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
@@ -200,6 +204,9 @@ class RecedingHorizon(SamplingShortest):
         return np.hstack([p, states, e - np.clip(e, self._lbg[n:n + m], self._ubg[n:n + m])])
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        if self.reenter_outside and not self.in_sector(d.next_pose, d.attacker):
+            self._plan, self._duals = None, None
+            return self.reenter(d)
         par = np.concatenate([d.next_pose, d.next_vel, d.attacker])
         if self._plan is not None and np.hypot(*(self._plan[:, 1] - d.attacker)) > self.reach:
             self._plan = None  # the attacker did not follow the plan: start afresh
