@@ -3,7 +3,10 @@
 1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1 if it exists, sampling-shortest) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
    planning time of every decision after the attack started (median, p95, ms; approach and
-   attack steps), the number of decisions and the solver failures.
+   attack steps), the number of decisions and the solver failures; then, for the optimisation
+   planners, the decisions that ran their optimiser (re-entries from outside the sector and the
+   sampling planners' moves do not) and the time of those decisions alone (``attack_move``,
+   start guesses included).
 2. do-mpc: the optimal-control problem of mpc-p1 (same surrogate with the same compressed
    centres, horizon, cost, hard speed constraint, soft distance-band and sector constraints,
    IPOPT with the same iteration limit) built in do-mpc and solved from the states mpc-p1
@@ -72,6 +75,18 @@ def closed_loop(name, scenario, victim, knowledge, trap, seed):
                 agent._solver = TimedSolver(agent._solver)
 
         agent._build = timed_build
+    agent.solve_ms = []  # attack decisions that ran the optimiser (not re-entries)
+    move = agent.attack_move
+
+    def timed_move(d):
+        before = len(getattr(agent, "iterations", ()))
+        t0 = time.perf_counter()
+        u = move(d)
+        if len(getattr(agent, "iterations", ())) > before:
+            agent.solve_ms.append(1e3 * (time.perf_counter() - t0))
+        return u
+
+    agent.attack_move = timed_move
     Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run()
     return agent
 
@@ -171,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Closed loop: {args.victim} on {scenario.name}, trap {trap}, seed {args.seed}, "
           f"model {args.model} ({', '.join(map(str, model.n_support_vectors))} support "
           f"vectors), one core, default options")
-    print(f"  {'planner':<20}{'decisions':>10}{'median ms':>11}{'p95 ms':>9}{'failures':>10}")
+    print(f"  {'planner':<20}{'decisions':>10}{'median ms':>11}{'p95 ms':>9}{'failures':>10}"
+          f"{'solves':>8}{'solve median':>14}{'solve p95':>11}")
     agents, notes = {}, []
     for name in PLANNERS:
         try:
@@ -181,8 +197,10 @@ def main(argv: list[str] | None = None) -> int:
             continue
         agents[name] = agent
         med, p95 = ms(np.array(agent.plan_ms) / 1e3) if agent.plan_ms else (np.nan, np.nan)
+        s_med, s_p95 = (np.percentile(agent.solve_ms, [50, 95]) if agent.solve_ms
+                        else (np.nan, np.nan))
         print(f"  {name:<20}{len(agent.plan_ms):>10}{med:>11.2f}{p95:>9.2f}"
-              f"{agent.solver_failures:>10}")
+              f"{agent.solver_failures:>10}{len(agent.solve_ms):>8}{s_med:>14.2f}{s_p95:>11.2f}")
     for note in notes:
         print(note)
     print()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpcattack.planners.prediction import BatchPredictor, VictimOracle
+from mpcattack.planners.prediction import BatchPredictor, Predictor, VictimOracle
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator
@@ -70,3 +70,14 @@ def test_pursue_offsets_heads_for_the_offset_at_most_reach_per_period():
     free = _Straight().pursue_offsets(pose, vel, attacker, [[1.0, -1.0]], 4, np.inf)[0]
     np.testing.assert_allclose(free, [[1.0] * 4, [1.0, 1.5, 2.0, 2.5]])
     np.testing.assert_allclose(_Straight().hold_offset(pose, vel, [1.0, 1.0], 4), free)
+
+
+def test_surrogate_pursuit_in_one_call_equals_the_stepwise_loop(dwa_learning):
+    """Predictor's one-call pursuit is the generic period-by-period loop, to the last bit."""
+    pr = Predictor.compressed(dwa_learning.model, 15)
+    pose, vel, attacker = np.array([4.0, 4.5, 0.9]), np.array([0.6, 0.2, 0.0]), [5.0, 4.0]
+    offsets = np.random.default_rng(3).normal(size=(7, 2))
+    for reach in (0.12, np.inf):
+        np.testing.assert_array_equal(
+            pr.pursue_offsets(pose, vel, attacker, offsets, 6, reach),
+            BatchPredictor.pursue_offsets(pr, pose, vel, attacker, offsets, 6, reach))

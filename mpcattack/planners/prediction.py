@@ -91,6 +91,7 @@ class Predictor(BatchPredictor):
         self.model = model
         self.surrogate: Surrogate = to_casadi(model, sharpness)
         self._maps: dict[int, ca.Function] = {}
+        self._pursuits: dict[tuple[int, int], ca.Function] = {}
 
     @classmethod
     def compressed(cls, model: AvoidanceModel, centres: int | None,
@@ -100,6 +101,31 @@ class Predictor(BatchPredictor):
         if centres is not None and max(model.n_support_vectors) > centres:
             model = model.compress(centres, random_state=random_state)
         return cls(model)
+
+    def pursue_offsets(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
+                       offsets: ArrayLike, n: int, reach: float) -> NDArray[np.float64]:
+        """As :meth:`BatchPredictor.pursue_offsets`, the n periods in one CasADi call (the
+        per-period calls cost more than the surrogate's evaluations)."""
+        offsets = np.atleast_2d(np.asarray(offsets, dtype=float))
+        k = len(offsets)
+        if (n, k) not in self._pursuits:
+            self._pursuits[(n, k)] = self._pursuit(n).map(k)
+        plans = self._pursuits[(n, k)](np.asarray(pose, dtype=float), np.asarray(vel, float),
+                                       np.asarray(attacker, dtype=float), offsets.T, reach)
+        return np.asarray(plans).reshape(2, k, n).transpose(1, 0, 2)  # (2, k n): k blocks
+
+    def _pursuit(self, n: int) -> ca.Function:
+        pose, vel = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3)
+        p_a, offset, reach = ca.SX.sym("p_a", 2), ca.SX.sym("offset", 2), ca.SX.sym("reach")
+        x, v, a, out = pose, vel, p_a, []
+        for _ in range(n):
+            c, s = ca.cos(x[2]), ca.sin(x[2])
+            delta = x[:2] + ca.vertcat(c * offset[0] - s * offset[1],
+                                       s * offset[0] + c * offset[1]) - a
+            a = a + delta * ca.fmin(1.0, reach / ca.fmax(ca.norm_2(delta), 1e-12))
+            out.append(a)
+            x, v = self.surrogate.step(x, v, a)
+        return ca.Function("pursuit", [pose, vel, p_a, offset, reach], [ca.horzcat(*out)])
 
     def step_many(
         self, poses: ArrayLike, vels: ArrayLike, p_a: ArrayLike
