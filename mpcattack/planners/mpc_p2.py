@@ -2,7 +2,8 @@
 
 Constraints per planned instant: (27b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2``; (27d)
 ``eta_1^2 <= ||P_j - p_v,j||^2 <= eta_2^2``; clear of static obstacles; no sector constraint
-(P2 relaxes (20d-e): the attacker may leave the sector and wait). Cost: the L0 norm of the moves
+(P2 relaxes (20d-e): the attacker may leave the sector and wait, so by default it does not
+re-enter as mpc-p1 does). Cost: the L0 norm of the moves
 relaxed to a sum of smoothed norms (maximum hands-off control), weighted by ``move_weight``
 per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``. A planned first move shorter than
 ``idle_tolerance`` (a share of mu T~) is executed as exactly zero: an idle step.
@@ -22,8 +23,8 @@ class MPCP2(RecedingHorizon):
     name = "mpc-p2"
 
     def __init__(self, trap, seed: int = 0, move_weight: float = 0.05,
-                 idle_tolerance: float = 0.1, **options) -> None:
-        super().__init__(trap, seed, **options)
+                 idle_tolerance: float = 0.1, reenter: bool = False, **options) -> None:
+        super().__init__(trap, seed, reenter=reenter, **options)
         self.move_weight, self.idle_tolerance = move_weight, idle_tolerance
 
     def on_reset(self) -> None:

@@ -77,7 +77,7 @@ class BatchPredictor:
         out = []
         for _ in range(n):
             delta = from_body(poses, offsets) - p_a
-            dist = np.maximum(np.hypot(delta[:, 0], delta[:, 1]), 1e-12)
+            dist = np.maximum(np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2), 1e-12)
             p_a = p_a + delta * np.minimum(1.0, reach / dist)[:, None]
             out.append(p_a)
             poses, vels = self.step_many(poses, vels, p_a)
