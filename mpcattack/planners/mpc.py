@@ -122,6 +122,7 @@ class RecedingHorizon(SamplingShortest):
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
         self._build()
+        self._offsets = self.start_offsets()
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan
         self._duals: dict | None = None
 
@@ -162,6 +163,7 @@ class RecedingHorizon(SamplingShortest):
         self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.horzcat(*rollout))])
         nlp = {"x": ca.vertcat(ca.vec(P), ca.vec(X), S), "p": par, "f": J, "g": g}
         self._objective = ca.Function("objective", [nlp["x"], par], [J])
+        self._maps: dict[tuple[str, int], ca.Function] = {}  # (function, k) -> its map over k
         if self.solver_name == "ipopt":
             opts = {**_IPOPT, "ipopt.max_iter": self.max_iter,
                     "ipopt.hessian_approximation": self.hessian}
@@ -186,10 +188,20 @@ class RecedingHorizon(SamplingShortest):
         b, r = np.meshgrid(bearings, d)
         return np.column_stack([(r * np.cos(b)).ravel(), (r * np.sin(b)).ravel()])
 
+    def _mapped(self, name: str, k: int) -> ca.Function:
+        """``self._<name>`` evaluated on k columns at once (built once per k)."""
+        if (name, k) not in self._maps:
+            self._maps[(name, k)] = getattr(self, "_" + name).map(k)
+        return self._maps[(name, k)]
+
+    def _shifted(self) -> NDArray[np.float64]:
+        """The last plan one instant on, its final position held."""
+        return np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
+
     def best_start(self, plans: list[NDArray], par: NDArray) -> tuple[int, NDArray]:
         """Index and decision vector of the plan (2, N) with the lowest objective."""
         guesses = self._guess(np.stack(plans), par)
-        costs = np.asarray(self._objective.map(len(plans))(guesses.T, par)).ravel()
+        costs = np.asarray(self._mapped("objective", len(plans))(guesses.T, par)).ravel()
         i = int(np.argmin(costs))
         return i, guesses[i]
 
@@ -198,8 +210,8 @@ class RecedingHorizon(SamplingShortest):
         (no defects) and the least slacks that make it meet the soft constraints."""
         k = len(plans)
         p = plans.transpose(0, 2, 1).reshape(k, -1)
-        states = np.asarray(self._rollout.map(k)(p.T, par)).T
-        e = np.asarray(self._soft.map(k)(p.T, states.T, par)).T
+        states = np.asarray(self._mapped("rollout", k)(p.T, par)).T
+        e = np.asarray(self._mapped("soft", k)(p.T, states.T, par)).T
         n, m = self._n_hard, self._n_soft
         return np.hstack([p, states, e - np.clip(e, self._lbg[n:n + m], self._ubg[n:n + m])])
 
@@ -213,11 +225,11 @@ class RecedingHorizon(SamplingShortest):
         if self._plan is None or not self.warm_start:
             plans, lam = [self.initial_plan(d)], {}
         else:
-            plans = [np.hstack([self._plan[:, 1:], self._plan[:, -1:]])]
+            plans = [self._shifted()]
             lam = self._duals or {}
         if self.multistart:  # a local solver keeps to its start: offer it other sides too
             plans += list(self.plan_predictor.pursue_offsets(
-                d.next_pose, d.next_vel, d.attacker, self.start_offsets(), self.horizon,
+                d.next_pose, d.next_vel, d.attacker, self._offsets, self.horizon,
                 self.reach))
         i, x0 = self.best_start(plans, par)
         if i:
@@ -239,7 +251,7 @@ class RecedingHorizon(SamplingShortest):
         self.solver_failures += 1
         self._duals = None
         if self._plan is not None and self._plan.shape[1] > 1:
-            self._plan = np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
+            self._plan = self._shifted()
             return self.velocity_to(d.attacker, self._plan[:, 0])
         self._plan = None
         return super().attack_move(d)
