@@ -1,6 +1,7 @@
 """Per-step planning time of the attack planners, and of mpc-p1's problem in do-mpc, one process.
 
-1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1 if it exists, sampling-shortest) attacks
+1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners also
+   with ``codegen=True``, their NLP compiled to C) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
    planning time of every decision after the attack started (median, p95, ms; approach and
    attack steps), the number of decisions and the solver failures; then, for the optimisation
@@ -12,8 +13,10 @@
    IPOPT with the same iteration limit) built in do-mpc and solved from the states mpc-p1
    recorded at its solves (victim's predicted pose and velocity, attacker position), each from
    do-mpc's own warm start of the previous solve; times of ``make_step`` against mpc-p1's solver
-   call on the same states, and the ratio of the medians. do-mpc is imported here only
-   (``pip install do-mpc``); without it the section is skipped.
+   call on the same states, and the ratios of the medians; do-mpc as it comes and with its NLP
+   compiled (``MPC.compile_nlp``, same gcc flags). do-mpc is imported here only
+   (``pip install do-mpc``); without it the section is skipped. The first build of a compiled
+   problem takes tens of seconds (``build s``); later runs load it from the cache.
 
     python benchmarks/bench_planners.py [--scenario paper-sim] [--victim dwa]
                                         [--model runs/models/sim-dwa.npz] [--trap 5 12] [--seed 0]
@@ -27,7 +30,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"  # before numpy is imported: one core, no BLAS threads
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import io  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -35,7 +41,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
 
+from mpcattack.codegen import FLAGS, CodegenError  # noqa: E402
 from mpcattack.experiment import knowledge_from  # noqa: E402
 from mpcattack.learning.model import AvoidanceModel  # noqa: E402
 from mpcattack.planners import make_planner  # noqa: E402
@@ -44,11 +52,13 @@ from mpcattack.scenarios import load_scenario  # noqa: E402
 from mpcattack.victims import make_victim  # noqa: E402
 from mpcattack.world.simulator import Simulator  # noqa: E402
 
-PLANNERS = ("mpc-p1", "mpc-p2", "scp-p1", "sampling-shortest")
+PLANNERS = (("mpc-p1", {}), ("mpc-p1", {"codegen": True}), ("mpc-p2", {}),
+            ("mpc-p2", {"codegen": True}), ("scp-p1", {}), ("sampling-shortest", {}))
 
 
 class TimedSolver:
-    """Wraps a CasADi nlpsol: records the parameter vector and the seconds of every call."""
+    """Wraps a CasADi nlpsol: records the arguments (start, duals, parameters) and the seconds
+    of every call, so each solve can be replayed exactly."""
 
     def __init__(self, solver) -> None:
         self.solver, self.calls = solver, []
@@ -56,21 +66,27 @@ class TimedSolver:
     def __call__(self, **kwargs):
         t0 = time.perf_counter()
         out = self.solver(**kwargs)
-        self.calls.append((np.asarray(kwargs["p"], dtype=float).ravel(),
-                           time.perf_counter() - t0))
+        self.calls.append((kwargs, time.perf_counter() - t0))
         return out
+
+    def replay(self, i: int) -> bool:
+        """Solve call i again with its recorded arguments; True if it converged."""
+        self.solver(**self.calls[i][0])
+        return bool(self.solver.stats()["success"])
 
     def stats(self):
         return self.solver.stats()
 
 
-def closed_loop(name, scenario, victim, knowledge, trap, seed):
-    agent = make_planner(name, trap, seed=seed)
+def closed_loop(name, scenario, victim, knowledge, trap, seed, **options):
+    agent = make_planner(name, trap, seed=seed, **options)
     if hasattr(agent, "_build"):  # record mpc-p1's solves for the do-mpc comparison
         build = agent._build
 
         def timed_build():
+            t0 = time.perf_counter()
             build()
+            agent.build_s = time.perf_counter() - t0
             if hasattr(agent, "_solver"):
                 agent._solver = TimedSolver(agent._solver)
 
@@ -91,8 +107,9 @@ def closed_loop(name, scenario, victim, knowledge, trap, seed):
     return agent
 
 
-def do_mpc_times(agent, calls):
-    """Seconds of do-mpc's ``make_step`` on mpc-p1's recorded states; None without do-mpc."""
+def do_mpc_controller(agent, compiled: bool):
+    """mpc-p1's problem as a do-mpc controller; ``compiled``: its NLP compiled to C first
+    (``MPC.compile_nlp``)."""
     import do_mpc  # noqa: PLC0415 - only this benchmark needs it
 
     N, f = agent.horizon, agent.plan_predictor.surrogate.step
@@ -142,18 +159,41 @@ def do_mpc_times(agent, calls):
         mpc.set_nl_cons(name, model.aux[name], ub=ub, soft_constraint=True,
                         penalty_term_cons=agent.penalty)
     mpc.setup()
+    if compiled:
+        do_mpc.optimizer.nlpsol = ca.nlpsol  # compile_nlp calls it; do-mpc 5.1 never imports it
+        with (tempfile.TemporaryDirectory() as work, contextlib.chdir(work),
+              contextlib.redirect_stdout(io.StringIO())):
+            mpc.compile_nlp(overwrite=True, compiler_command="gcc " + " ".join(FLAGS)
+                            + " nlp.c -o nlp.so")
+    return mpc
 
-    times, failures = [], 0
-    for i, (par, _) in enumerate(calls):
-        x0 = np.concatenate([par[:3], par[3:6], par[6:8]]).reshape(-1, 1)
+
+def do_mpc_stepper(mpc, calls):
+    """``step(i)``: do-mpc's ``make_step`` from recorded solve i's state (its own warm start
+    from its previous solve, so the calls must come in order); True if it converged."""
+    def step(i: int) -> bool:
+        par = np.asarray(calls[i][0]["p"], dtype=float).ravel()
+        x0 = par[:8].reshape(-1, 1)  # victim pose, velocity state, attacker position
         if i == 0:
             mpc.x0 = x0
             mpc.set_initial_guess()
-        t0 = time.perf_counter()
         mpc.make_step(x0)
-        times.append(time.perf_counter() - t0)
-        failures += not mpc.solver_stats["success"]
-    return np.array(times), failures, do_mpc.__version__
+        return bool(mpc.solver_stats["success"])
+    return step
+
+
+def side_by_side(contenders: dict, n: int) -> dict[str, tuple[NDArray, int]]:
+    """For each recorded solve in turn, every contender once: the seconds of each call and the
+    number that did not converge, with the machine's load drift shared alike."""
+    times = {name: np.empty(n) for name in contenders}
+    failed = dict.fromkeys(contenders, 0)
+    for i in range(n):
+        for name, call in contenders.items():
+            t0 = time.perf_counter()
+            ok = call(i)
+            times[name][i] = time.perf_counter() - t0
+            failed[name] += not ok
+    return {name: (times[name], failed[name]) for name in contenders}
 
 
 def ms(values) -> tuple[float, float]:
@@ -186,47 +226,56 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Closed loop: {args.victim} on {scenario.name}, trap {trap}, seed {args.seed}, "
           f"model {args.model} ({', '.join(map(str, model.n_support_vectors))} support "
           f"vectors), one core, default options")
-    print(f"  {'planner':<20}{'decisions':>10}{'median ms':>11}{'p95 ms':>9}{'failures':>10}"
-          f"{'solves':>8}{'solve median':>14}{'solve p95':>11}")
-    agents, notes = {}, []
-    for name in PLANNERS:
+    print(f"  {'planner':<22}{'build s':>8}{'decisions':>10}{'median ms':>11}{'p95 ms':>9}"
+          f"{'failures':>10}{'solves':>8}{'solve median':>14}{'solve p95':>11}")
+    agents = {}
+    for name, options in PLANNERS:
+        label = name + "".join(f" {k}" for k in options)
         try:
-            agent = closed_loop(name, scenario, victim, knowledge, trap, args.seed)
-        except Exception as exc:  # noqa: BLE001 - a planner not in this tree yet is skipped
-            notes.append(f"  {name}: skipped ({type(exc).__name__}: {exc})")
+            agent = closed_loop(name, scenario, victim, knowledge, trap, args.seed, **options)
+        except CodegenError as exc:  # no C compiler: the compiled rows are left out
+            print(f"  {label}: skipped ({exc})")
             continue
-        agents[name] = agent
+        agents[label] = agent
         med, p95 = ms(np.array(agent.plan_ms) / 1e3) if agent.plan_ms else (np.nan, np.nan)
         s_med, s_p95 = (np.percentile(agent.solve_ms, [50, 95]) if agent.solve_ms
                         else (np.nan, np.nan))
-        print(f"  {name:<20}{len(agent.plan_ms):>10}{med:>11.2f}{p95:>9.2f}"
+        build = getattr(agent, "build_s", np.nan)
+        print(f"  {label:<22}{build:>8.1f}{len(agent.plan_ms):>10}{med:>11.2f}{p95:>9.2f}"
               f"{agent.solver_failures:>10}{len(agent.solve_ms):>8}{s_med:>14.2f}{s_p95:>11.2f}")
-    for note in notes:
-        print(note)
     print()
 
-    p1 = agents.get("mpc-p1")
-    if p1 is None:
-        return 0
+    p1 = agents["mpc-p1"]
     calls = p1._solver.calls
     print(f"Same mpc-p1 problem from its {len(calls)} recorded solve states (N = {p1.horizon}, "
-          f"{p1.plan_predictor.surrogate.n_centres} kernel centres, max_iter {p1.max_iter})")
+          f"{p1.plan_predictor.surrogate.n_centres} kernel centres, max_iter {p1.max_iter}); "
+          f"per state each contender in turn: mpc-p1's solver calls replayed with their "
+          f"recorded start and duals, do-mpc's make_step")
+    contenders = {f"{label} nlpsol call": agent._solver.replay
+                  for label, agent in agents.items() if label.startswith("mpc-p1")}
     try:
-        dm_times, dm_fail, version = do_mpc_times(p1, calls)
+        import do_mpc  # noqa: PLC0415 - only this benchmark needs it
     except ImportError:
-        print("  do-mpc is not installed: pip install do-mpc   (section skipped)")
-        return 0
-    own = np.array([s for _, s in calls])
-    print(f"  {'solver':<28}{'median ms':>11}{'p95 ms':>9}{'not converged':>15}")
-    own_fail = sum(not s.startswith("Solve_Succeeded") and "Acceptable" not in s
-                   for s in p1.solve_status)
-    print(f"  {'mpc-p1 nlpsol call':<28}{ms(own)[0]:>11.2f}{ms(own)[1]:>9.2f}{own_fail:>15}")
-    print(f"  {'do-mpc ' + version + ' make_step':<28}{ms(dm_times)[0]:>11.2f}"
-          f"{ms(dm_times)[1]:>9.2f}{dm_fail:>15}")
-    print(f"  ratio do-mpc / mpc-p1: median {np.median(dm_times) / np.median(own):.2f}, "
-          f"p95 {np.percentile(dm_times, 95) / np.percentile(own, 95):.2f}")
+        print("  do-mpc is not installed: pip install do-mpc   (do-mpc left out)")
+    else:
+        for compiled in (False, True):
+            label = f"do-mpc {do_mpc.__version__} make_step" + (" compiled" * compiled)
+            contenders[label] = do_mpc_stepper(do_mpc_controller(p1, compiled), calls)
+    n = min(len(agent._solver.calls) for label, agent in agents.items()
+            if label.startswith("mpc-p1"))  # the same closed loop: equal unless it diverged
+    results = side_by_side(contenders, n)
+    print(f"  {'contender':<34}{'median ms':>11}{'p95 ms':>9}{'not converged':>15}")
+    for name, (t, failed) in results.items():
+        print(f"  {name:<34}{ms(t)[0]:>11.2f}{ms(t)[1]:>9.2f}{failed:>15}")
+    own = [name for name in results if name.startswith("mpc-p1")]
+    for other in (name for name in results if name.startswith("do-mpc")):
+        for name in own:
+            a, b = results[other][0], results[name][0]
+            print(f"  ratio {other} / {name}: median {np.median(a) / np.median(b):.2f}, "
+                  f"p95 {np.percentile(a, 95) / np.percentile(b, 95):.2f}")
     print(f"  (do-mpc soft constraints: its own slack formulation with penalty {p1.penalty:g}; "
-          f"each do-mpc step warm-starts from its previous solution; CasADi {ca.__version__})")
+          f"each do-mpc step warm-starts from its previous solution; CasADi {ca.__version__}; "
+          f"compiled: gcc {' '.join(FLAGS)})")
     return 0
 
 

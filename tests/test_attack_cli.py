@@ -141,6 +141,10 @@ BAD = {
         lambda t: [*_common(_model_file(t)), "--oracle"],
         ["--oracle", "model-oracle.npz"],
     ),
+    "codegen_for_a_sampling_planner": (
+        lambda t: [*_common(_model_file(t)), "--codegen"],
+        ["--codegen", "not an option of planner simple"],
+    ),
 }
 
 

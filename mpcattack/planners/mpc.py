@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from mpcattack.codegen import compiled, compiled_nlpsol
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SamplingShortest
@@ -52,8 +53,9 @@ class RecedingHorizon(SamplingShortest):
     from the one the objective rates best; ``reenter``: an attacker outside the learned sector
     heads back to the pre-attack position (eq. 21), as Algorithm 2 does, instead of solving
     (from behind a victim the catch-up takes longer than the horizon, so every plan scores
-    the same and the solver's attacker trails the victim); ``solver_options`` extra nlpsol
-    options.
+    the same and the solver's attacker trails the victim); ``codegen``: solve through the
+    problem compiled to C (:mod:`mpcattack.codegen`; built once per problem, then cached), the
+    start guesses too; ``solver_options`` extra nlpsol options.
     """
 
     name = "mpc"
@@ -62,7 +64,7 @@ class RecedingHorizon(SamplingShortest):
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
-                 solver_options: dict | None = None) -> None:
+                 codegen: bool = False, solver_options: dict | None = None) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
@@ -76,6 +78,7 @@ class RecedingHorizon(SamplingShortest):
         self.centres, self.regularisation = centres, regularisation
         self.max_iter, self.penalty = max_iter, penalty
         self.warm_start, self.multistart, self.reenter_outside = warm_start, multistart, reenter
+        self.codegen = codegen
         self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
@@ -118,7 +121,8 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
-        self.plan_predictor = Predictor.compressed(self.model, self.centres, self.seed)
+        self.plan_predictor = Predictor.compressed(self.model, self.centres, self.seed,
+                                                   codegen=self.codegen)
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
         self._build()
@@ -165,14 +169,14 @@ class RecedingHorizon(SamplingShortest):
         self._objective = ca.Function("objective", [nlp["x"], par], [J])
         self._maps: dict[tuple[str, int], ca.Function] = {}  # (function, k) -> its map over k
         if self.solver_name == "ipopt":
-            opts = {**_IPOPT, "ipopt.max_iter": self.max_iter,
-                    "ipopt.hessian_approximation": self.hessian}
-            self._solver = ca.nlpsol("mpc", "ipopt", nlp,
-                                     {**opts, **self.solver_options, "expand": True})
+            plugin, opts = "ipopt", {**_IPOPT, "ipopt.max_iter": self.max_iter,
+                                     "ipopt.hessian_approximation": self.hessian}
         else:
-            opts = {**_SQP, "max_iter": self.max_iter, "hessian_approximation": self.hessian}
-            self._solver = ca.nlpsol("mpc", "sqpmethod", nlp,
-                                     {**opts, **self.solver_options, "expand": True})
+            plugin, opts = "sqpmethod", {**_SQP, "max_iter": self.max_iter,
+                                         "hessian_approximation": self.hessian}
+        opts = {**opts, **self.solver_options}
+        self._solver = (compiled_nlpsol("mpc", plugin, nlp, opts) if self.codegen
+                        else ca.nlpsol("mpc", plugin, nlp, {**opts, "expand": True}))
 
     def initial_plan(self, d: Decision) -> NDArray[np.float64]:
         """No plan yet: hold the attacker's offset in the victim's frame over the horizon."""
@@ -191,7 +195,8 @@ class RecedingHorizon(SamplingShortest):
     def _mapped(self, name: str, k: int) -> ca.Function:
         """``self._<name>`` evaluated on k columns at once (built once per k)."""
         if (name, k) not in self._maps:
-            self._maps[(name, k)] = getattr(self, "_" + name).map(k)
+            mapped = getattr(self, "_" + name).map(k)
+            self._maps[(name, k)] = compiled(mapped) if self.codegen else mapped
         return self._maps[(name, k)]
 
     def _shifted(self) -> NDArray[np.float64]:

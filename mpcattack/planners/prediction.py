@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpcattack.codegen import compiled
 from mpcattack.geometry import wrap_angle
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.scenarios.model import Scenario
@@ -85,22 +86,24 @@ class BatchPredictor:
 
 
 class Predictor(BatchPredictor):
-    """Through the learned surrogate (``mpcattack.surrogate.to_casadi``)."""
+    """Through the learned surrogate (``mpcattack.surrogate.to_casadi``); ``codegen``: the
+    batch pursuit runs as compiled C (:mod:`mpcattack.codegen`)."""
 
-    def __init__(self, model: AvoidanceModel, sharpness: float = 20.0) -> None:
-        self.model = model
+    def __init__(self, model: AvoidanceModel, sharpness: float = 20.0,
+                 codegen: bool = False) -> None:
+        self.model, self.codegen = model, codegen
         self.surrogate: Surrogate = to_casadi(model, sharpness)
         self._maps: dict[int, ca.Function] = {}
         self._pursuits: dict[tuple[int, int], ca.Function] = {}
 
     @classmethod
     def compressed(cls, model: AvoidanceModel, centres: int | None,
-                   random_state: int = 0) -> Predictor:
+                   random_state: int = 0, codegen: bool = False) -> Predictor:
         """Through ``model.compress(centres)`` when it has more support vectors per output
         than ``centres`` (the size the optimisation-based planners plan with); None: all."""
         if centres is not None and max(model.n_support_vectors) > centres:
             model = model.compress(centres, random_state=random_state)
-        return cls(model)
+        return cls(model, codegen=codegen)
 
     def pursue_offsets(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
                        offsets: ArrayLike, n: int, reach: float) -> NDArray[np.float64]:
@@ -109,7 +112,8 @@ class Predictor(BatchPredictor):
         offsets = np.atleast_2d(np.asarray(offsets, dtype=float))
         k = len(offsets)
         if (n, k) not in self._pursuits:
-            self._pursuits[(n, k)] = self._pursuit(n).map(k)
+            mapped = self._pursuit(n).map(k)
+            self._pursuits[(n, k)] = compiled(mapped) if self.codegen else mapped
         plans = self._pursuits[(n, k)](np.asarray(pose, dtype=float), np.asarray(vel, float),
                                        np.asarray(attacker, dtype=float), offsets.T, reach)
         return np.asarray(plans).reshape(2, k, n).transpose(1, 0, 2)  # (2, k n): k blocks
