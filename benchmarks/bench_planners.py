@@ -1,7 +1,7 @@
 """Per-step planning time of the attack planners, and of mpc-p1's problem in do-mpc, one process.
 
-1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners also
-   with ``codegen=True``, their NLP compiled to C) attacks
+1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners
+   compiled to C, their default, and in CasADi's interpreter, ``codegen=False``) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
    planning time of every decision after the attack started (median, p95, ms; approach and
    attack steps), the number of decisions and the solver failures; then, for the optimisation
@@ -52,8 +52,10 @@ from mpcattack.scenarios import load_scenario  # noqa: E402
 from mpcattack.victims import make_victim  # noqa: E402
 from mpcattack.world.simulator import Simulator  # noqa: E402
 
-PLANNERS = (("mpc-p1", {}), ("mpc-p1", {"codegen": True}), ("mpc-p2", {}),
-            ("mpc-p2", {"codegen": True}), ("scp-p1", {}), ("sampling-shortest", {}))
+# (label, planner, options): the MPC planners compiled (their default) and interpreted
+PLANNERS = (("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
+            ("mpc-p2", "mpc-p2", {}), ("mpc-p2 interpreted", "mpc-p2", {"codegen": False}),
+            ("scp-p1", "scp-p1", {}), ("sampling-shortest", "sampling-shortest", {}))
 
 
 class TimedSolver:
@@ -229,8 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'planner':<22}{'build s':>8}{'decisions':>10}{'median ms':>11}{'p95 ms':>9}"
           f"{'failures':>10}{'solves':>8}{'solve median':>14}{'solve p95':>11}")
     agents = {}
-    for name, options in PLANNERS:
-        label = name + "".join(f" {k}" for k in options)
+    for label, name, options in PLANNERS:
         try:
             agent = closed_loop(name, scenario, victim, knowledge, trap, args.seed, **options)
         except CodegenError as exc:  # no C compiler: the compiled rows are left out
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{agent.solver_failures:>10}{len(agent.solve_ms):>8}{s_med:>14.2f}{s_p95:>11.2f}")
     print()
 
-    p1 = agents["mpc-p1"]
+    p1 = agents.get("mpc-p1") or agents["mpc-p1 interpreted"]
     calls = p1._solver.calls
     print(f"Same mpc-p1 problem from its {len(calls)} recorded solve states (N = {p1.horizon}, "
           f"{p1.plan_predictor.surrogate.n_centres} kernel centres, max_iter {p1.max_iter}); "

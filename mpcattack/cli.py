@@ -140,7 +140,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
 def _planner_options(args: argparse.Namespace) -> dict:
     """Options the chosen planner takes from the command line (only those given)."""
     given = {"solver": args.solver, "horizon": args.horizon,
-             "codegen": True if args.codegen else None}
+             "codegen": False if args.no_codegen else None}
     return {k: v for k, v in given.items() if v is not None}
 
 
@@ -189,8 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
     p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
     p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
-    p.add_argument("--codegen", action="store_true",
-                   help="solve through the NLP compiled to C with gcc, cached (mpc-*)")
+    p.add_argument("--no-codegen", action="store_true",
+                   help="solve in CasADi's interpreter, not through the NLP compiled to C with "
+                        "gcc (built once per model, then cached) (mpc-*)")
     p.add_argument("--out", help="output folder (trajectory.npz, attack.png, metrics.json)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.set_defaults(func=cmd_attack)

@@ -142,7 +142,7 @@ BAD = {
         ["--oracle", "model-oracle.npz"],
     ),
     "codegen_for_a_sampling_planner": (
-        lambda t: [*_common(_model_file(t)), "--codegen"],
+        lambda t: [*_common(_model_file(t)), "--no-codegen"],
         ["--codegen", "not an option of planner simple"],
     ),
 }

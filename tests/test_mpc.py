@@ -129,7 +129,7 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     pose0, vel0 = np.array([8.5, 8.5, np.pi / 4]), np.array([0.6, 0.0, 0.0])
     c, s = np.cos(pose0[2]), np.sin(pose0[2])
     pa0 = pose0[:2] + np.array([[c, -s], [s, c]]) @ [1.2, -0.6]  # 1.34 m at -27 deg: in A_d
-    par = np.concatenate([pose0, vel0, pa0])
+    par = p.parameters(pose0, vel0, pa0)
     plan0 = np.tile(pa0[:, None], (1, N))
     sol = p._solver(x0=p._guess(plan0[None], par)[0], p=par, lbg=p._lbg, ubg=p._ubg)
     assert p._solver.stats()["success"]

@@ -54,8 +54,9 @@ class RecedingHorizon(SamplingShortest):
     heads back to the pre-attack position (eq. 21), as Algorithm 2 does, instead of solving
     (from behind a victim the catch-up takes longer than the horizon, so every plan scores
     the same and the solver's attacker trails the victim); ``codegen``: solve through the
-    problem compiled to C (:mod:`mpcattack.codegen`; built once per problem, then cached), the
-    start guesses too; ``solver_options`` extra nlpsol options.
+    problem compiled to C (:mod:`mpcattack.codegen`: built once per learned model and options,
+    about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
+    interpreter, the same numbers about 1.4x slower; ``solver_options`` extra nlpsol options.
     """
 
     name = "mpc"
@@ -64,7 +65,7 @@ class RecedingHorizon(SamplingShortest):
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
-                 codegen: bool = False, solver_options: dict | None = None) -> None:
+                 codegen: bool = True, solver_options: dict | None = None) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
@@ -90,7 +91,9 @@ class RecedingHorizon(SamplingShortest):
         """Soft triples, expressions scaled to order one; each violation costs ``penalty`` v^2."""
         return []
 
-    def cost(self, P, x, pa_now) -> ca.SX:
+    def cost(self, P, x, pa_now, trap) -> ca.SX:
+        """The objective; ``trap`` (2,) is a parameter of the problem, so one compiled problem
+        serves every trap."""
         raise NotImplementedError
 
     # ---- the shared constraints -----------------------------------------------------------
@@ -121,7 +124,9 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
-        self.plan_predictor = Predictor.compressed(self.model, self.centres, self.seed,
+        # compressed with a fixed k-means seed: the planning model depends on the learned model
+        # only, not on the run's seed, so a compiled problem is reused across seeds
+        self.plan_predictor = Predictor.compressed(self.model, self.centres,
                                                    codegen=self.codegen)
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
@@ -141,7 +146,7 @@ class RecedingHorizon(SamplingShortest):
         rolling the victim out inside the cost (single shooting)."""
         N, f = self.horizon, self.victim_step()
         P, X = ca.SX.sym("P", 2, N), ca.SX.sym("X", 6, N)
-        par = ca.SX.sym("par", 8)  # pose0 (3), vel0 (3), attacker now (2)
+        par = ca.SX.sym("par", 10)  # see parameters()
         pa_now = par[6:8]
         states = [par[:6]] + [X[:, j] for j in range(N)]
         x = [st[:3] for st in states]
@@ -157,7 +162,7 @@ class RecedingHorizon(SamplingShortest):
         self._n_hard, self._n_soft = len(hard), len(soft)
         reg = self.regularisation * sum(ca.sumsqr(u) for u in self.moves(P, pa_now)) / (
             self.reach**2 * N)
-        J = self.cost(P, x, pa_now) + reg + self.penalty * ca.sumsqr(S)
+        J = self.cost(P, x, pa_now, par[8:10]) + reg + self.penalty * ca.sumsqr(S)
         self._soft = ca.Function("soft", [ca.vec(P), ca.vec(X), par],
                                  [ca.vertcat(*[c[0] for c in soft])])
         pose, vel, rollout = par[:3], par[3:6], []  # the initial guess's states
@@ -177,6 +182,11 @@ class RecedingHorizon(SamplingShortest):
         opts = {**opts, **self.solver_options}
         self._solver = (compiled_nlpsol("mpc", plugin, nlp, opts) if self.codegen
                         else ca.nlpsol("mpc", plugin, nlp, {**opts, "expand": True}))
+
+    def parameters(self, pose: NDArray, vel: NDArray, attacker: NDArray) -> NDArray:
+        """The NLP's parameter vector (10,): the victim's pose (3) and velocity state (3) at the
+        next instant, the attacker's position now (2) and the trap (2)."""
+        return np.concatenate([pose, vel, attacker, self.trap])
 
     def initial_plan(self, d: Decision) -> NDArray[np.float64]:
         """No plan yet: hold the attacker's offset in the victim's frame over the horizon."""
@@ -224,7 +234,7 @@ class RecedingHorizon(SamplingShortest):
         if self.reenter_outside and not self.in_sector(d.next_pose, d.attacker):
             self._plan, self._duals = None, None
             return self.reenter(d)
-        par = np.concatenate([d.next_pose, d.next_vel, d.attacker])
+        par = self.parameters(d.next_pose, d.next_vel, d.attacker)
         if self._plan is not None and np.hypot(*(self._plan[:, 1] - d.attacker)) > self.reach:
             self._plan = None  # the attacker did not follow the plan: start afresh
         if self._plan is None or not self.warm_start:

@@ -36,9 +36,9 @@ class MPCP1(RecedingHorizon):
             out.append((ray_lo[0] * rel[1] - ray_lo[1] * rel[0], 0.0, ca.inf))  # left of lo
         return out
 
-    def cost(self, P, x, pa_now):
+    def cost(self, P, x, pa_now, trap):
         path = sum(self.soft_norm(x[j + 1][:2] - x[j][:2]) for j in range(self.horizon))
-        return path + self.soft_norm(x[-1][:2] - ca.DM(self.trap))
+        return path + self.soft_norm(x[-1][:2] - trap)
 
 
 __all__ = ["MPCP1"]

@@ -11,7 +11,6 @@ per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``. A planned first move shorte
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -37,10 +36,10 @@ class MPCP2(RecedingHorizon):
     def soft_constraints(self, P, x, pa_now):
         return self.distance_band(P, x, self.sc.attacker.safety_distance_max)
 
-    def cost(self, P, x, pa_now):
+    def cost(self, P, x, pa_now, trap):
         eps = 1e-3 * self.reach  # smoothing of the norm at zero
         moves = sum(self.soft_norm(u, eps) for u in self.moves(P, pa_now)) / self.reach
-        return self.move_weight * moves + self.soft_norm(x[-1][:2] - ca.DM(self.trap))
+        return self.move_weight * moves + self.soft_norm(x[-1][:2] - trap)
 
     def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
         if np.hypot(*(plan[:, 0] - d.attacker)) < self.idle_tolerance * self.reach:
