@@ -157,3 +157,16 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     np.testing.assert_allclose(plan, P.value, atol=1e-4)
     victim = np.array([xj.value if hasattr(xj, "value") else xj for xj in x[:-1]])
     assert np.all(np.hypot(*(P.value.T - victim).T) > p.eta + 1e-3)  # eta inactive
+
+
+def test_planning_surrogate_depends_on_the_model_and_compression_seed_only(dwa_learning):
+    """Two run seeds plan through the same compressed surrogate (so one compiled problem
+    serves both); another compression seed gives other k-means centres."""
+    def centres(**options):
+        p = make_planner("mpc-p1", TRAP, codegen=False, **options)
+        p.reset(SC, knowledge_from(dwa_learning.model))
+        return np.vstack([e.centres for e in p.plan_predictor.model.expansions_])
+
+    a, b = centres(seed=0), centres(seed=7)
+    assert a.shape == (30, 10) and np.array_equal(a, b)
+    assert not np.allclose(a, centres(seed=0, compression_seed=1))

@@ -56,7 +56,10 @@ class RecedingHorizon(SamplingShortest):
     the same and the solver's attacker trails the victim); ``codegen``: solve through the
     problem compiled to C (:mod:`mpcattack.codegen`: built once per learned model and options,
     about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
-    interpreter, the same numbers about 1.4x slower; ``solver_options`` extra nlpsol options.
+    interpreter, the same numbers about 1.4x slower; ``compression_seed`` the k-means seed of
+    the compressed surrogate (not the run's seed: the planning model depends on the learned
+    model only, so one compiled problem serves every run); ``solver_options`` extra nlpsol
+    options.
     """
 
     name = "mpc"
@@ -65,7 +68,8 @@ class RecedingHorizon(SamplingShortest):
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
-                 codegen: bool = True, solver_options: dict | None = None) -> None:
+                 codegen: bool = True, compression_seed: int = 0,
+                 solver_options: dict | None = None) -> None:
         super().__init__(trap, seed)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
@@ -79,7 +83,7 @@ class RecedingHorizon(SamplingShortest):
         self.centres, self.regularisation = centres, regularisation
         self.max_iter, self.penalty = max_iter, penalty
         self.warm_start, self.multistart, self.reenter_outside = warm_start, multistart, reenter
-        self.codegen = codegen
+        self.codegen, self.compression_seed = codegen, compression_seed
         self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
@@ -124,10 +128,8 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
-        # compressed with a fixed k-means seed: the planning model depends on the learned model
-        # only, not on the run's seed, so a compiled problem is reused across seeds
         self.plan_predictor = Predictor.compressed(self.model, self.centres,
-                                                   codegen=self.codegen)
+                                                   self.compression_seed, codegen=self.codegen)
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
         self._build()
