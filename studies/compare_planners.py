@@ -13,7 +13,9 @@ pair of planners run on the same seeds, and paired medians of every two planners
 
 Without ``--model`` the victim is learned once (Algorithm 1, seed 0; excitation checkpoint and
 model in ``--out``, reused on a rerun). Planner names are those of ``mpcattack.planners.PLANNERS``
-at run time, so planners registered later work unchanged.
+at run time, so planners registered later work unchanged. ``--planner-option KEY=VALUE``
+(repeatable; VALUE read as JSON, else as text) is passed to every planner of the study, e.g.
+``--planners mpc-p1 --planner-option compression_seed=1``.
 """
 
 from __future__ import annotations
@@ -161,13 +163,27 @@ def load_model(path: str | Path, max_sector_deg: float | None):
 
 
 # ---- runs -----------------------------------------------------------------------------------
+def parse_options(pairs: list[str]) -> dict:
+    """``["compression_seed=1", "solver=sqp"]`` -> ``{"compression_seed": 1, "solver": "sqp"}``."""
+    options = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--planner-option: expected KEY=VALUE (got {pair!r})")
+        try:
+            options[key] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key] = text
+    return options
+
+
 def run_path(out: Path, planner: str, trap, seed: int) -> Path:
     return out / f"{planner}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
 
 
 def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
              max_sector_deg: float | None, planner: str, trap: tuple[float, float], seed: int,
-             out: Path, oracle: str = "none") -> dict:
+             out: Path, oracle: str = "none", options: dict | None = None) -> dict:
     """One attack run's metrics (kept in ``out``; an existing file is returned as it is)."""
     path = run_path(out, planner, trap, seed)
     if path.is_file():
@@ -180,7 +196,8 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
 
     result = {"scenario": scenario_name, "victim": victim_name, "planner": planner,
               "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha,
-              "max_sector_deg": max_sector_deg, "code_sha256": code_sha256(), "oracle": oracle}
+              "max_sector_deg": max_sector_deg, "code_sha256": code_sha256(), "oracle": oracle,
+              "planner_options": options or {}}
     start = time.perf_counter()
     try:
         scenario = load_scenario(scenario_name)
@@ -191,7 +208,7 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
             model, scenario, oracle=True,
             victim=make_victim(victim_name) if oracle == "victim" else None))
         metrics = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
-                             seed=seed).metrics
+                             seed=seed, planner_options=options).metrics
         result.update(metrics)
         result.update(planner=planner, victim=victim_name, planner_label=metrics["planner"])
     except Exception as exc:  # kept, counted and reported, not fatal to the study
@@ -393,6 +410,8 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
     clip_note = "" if args.max_sector_deg is None else (
         f" with its learned sector narrowed to at most {args.max_sector_deg:g} deg (alpha^ used: "
         + ", ".join(f"[{lo:.1f}, {hi:.1f}] deg" for lo, hi in sorted(used)) + ")")
+    option_note = "".join(f"; planner option {k} = {v!r}"
+                          for k, v in args.planner_options.items())
     code_note = (f"mpcattack at {git_revision()} (sources sha256 {next(iter(codes))[:12]})"
                  if len(codes) == 1 and None not in codes else
                  f"WARNING: results of {len(codes)} different mpcattack source versions")
@@ -400,8 +419,8 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
     secs = np.array([r["seconds"] for r in results if "seconds" in r], dtype=float)
     parts = [
         f"## {args.scenario}, {args.victim} victim: {', '.join(args.planners)}", "",
-        f"{code_note}. Model `{model}`{clip_note}; seeds {seed_text(args.seeds)}; traps "
-        f"{', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
+        f"{code_note}. Model `{model}`{clip_note}{option_note}; seeds {seed_text(args.seeds)}; "
+        f"traps {', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
         "over the successful runs (a second row summarises the failed ones); 'paper' rows are "
         "DESIGN.md section 5. T4 within upper: runs whose Theorem 4 check applies and holds / "
         "runs where it applies." + (f" Wall time per run (one process): median "
@@ -456,13 +475,15 @@ def main() -> None:
     parser.add_argument("--oracle", choices=["none", "params", "victim"], default="none",
                         help="labelled upper bounds: 'params' hands the planners the true D, "
                              "alpha and goal; 'victim' also predicts with the true victim")
+    parser.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
+                        help="an option for every planner of the study (repeatable)")
     parser.add_argument("--allow-code-change", action="store_true",
                         help="reuse results in --out made with other mpcattack code")
     args = parser.parse_args(join_traps(sys.argv[1:]))
 
     from mpcattack.errors import InputError
     from mpcattack.experiment import parse_trap
-    from mpcattack.planners import PLANNERS
+    from mpcattack.planners import PLANNERS, make_planner
     from mpcattack.scenarios import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -472,6 +493,12 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"--planners: unknown {', '.join(unknown)} "
                          f"(registered: {', '.join(PLANNERS)})")
+    args.planner_options = parse_options(args.planner_option)
+    for planner in args.planners:  # an option a planner does not take fails here, not per run
+        try:
+            make_planner(planner, (0.0, 0.0), **args.planner_options)
+        except InputError as exc:
+            raise SystemExit(f"--planner-option {str(exc).lstrip('-')}") from None
     tokens = args.traps.split()
     try:
         traps = ([trap_key(t) for t in scenario.attack.traps] if tokens in ([], ["all"])
@@ -496,6 +523,8 @@ def main() -> None:
             raise SystemExit(f"{path}: made with another model than {model}; use a new --out")
         if old.get("max_sector_deg") != args.max_sector_deg:
             raise SystemExit(f"{path}: made with another --max-sector-deg; use a new --out")
+        if old.get("planner_options", {}) != args.planner_options:
+            raise SystemExit(f"{path}: made with other --planner-option values; use a new --out")
         if old.get("code_sha256") != code and not args.allow_code_change:
             raise SystemExit(f"{path}: made with other mpcattack code than now; use a new --out "
                              "(or --allow-code-change to keep it)")
@@ -504,7 +533,7 @@ def main() -> None:
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
             delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
-                              p, t, s, args.out, args.oracle)
+                              p, t, s, args.out, args.oracle, args.planner_options)
             for p, t, s in tasks),
         total=len(tasks), desc="attack runs"))
     text = report(results, args, model, traps)
