@@ -47,7 +47,7 @@ from mpcattack.codegen import FLAGS, CodegenError  # noqa: E402
 from mpcattack.experiment import knowledge_from  # noqa: E402
 from mpcattack.learning.model import AvoidanceModel  # noqa: E402
 from mpcattack.planners import make_planner  # noqa: E402
-from mpcattack.planners.mpc_p1 import SECTOR_MARGIN  # noqa: E402
+from mpcattack.planners.mpc import SECTOR_MARGIN  # noqa: E402
 from mpcattack.scenarios import load_scenario  # noqa: E402
 from mpcattack.victims import make_victim  # noqa: E402
 from mpcattack.world.simulator import Simulator  # noqa: E402

@@ -110,7 +110,8 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     import casadi as ca
     import cvxpy as cp
 
-    from mpcattack.planners.mpc_p1 import MPCP1, SECTOR_MARGIN
+    from mpcattack.planners.mpc import SECTOR_MARGIN
+    from mpcattack.planners.mpc_p1 import MPCP1
 
     lin = _LinearVictim()
 

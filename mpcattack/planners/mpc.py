@@ -38,6 +38,7 @@ _SQP = {"print_time": False, "print_header": False, "print_iteration": False,
         "print_status": False, "qpsol": "qrqp",
         "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}}
 FEASIBILITY_TOL = 0.2  # of the scaled hard constraints: a stopped iterate is usable if within
+SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the half-angles
 
 
 class RecedingHorizon(SamplingShortest):
@@ -120,6 +121,24 @@ class RecedingHorizon(SamplingShortest):
         """Soft: (20d)/(27d) ``eta <= ||P_j - p_v,j|| <= eta_max``, in units of eta_max^2."""
         return [(ca.sumsqr(P[:, j] - x[j][:2]) / eta_max**2, (self.eta / eta_max) ** 2, 1.0)
                 for j in range(self.horizon)]
+
+    def sector(self, P, x) -> list:
+        """Soft: (20e) ``P_j`` inside the learned sector of the victim at instant j: within
+        ``SECTOR_MARGIN D^`` (and eta) of it and on the inner side of both boundary rays, taken
+        at ``SECTOR_MARGIN`` of the half-angles (a linear condition given the heading)."""
+        out = self.distance_band(P, x, SECTOR_MARGIN * self.radius)
+        lo, hi = (SECTOR_MARGIN * a for a in self.alpha)
+        for j in range(self.horizon):
+            rel, th = (P[:, j] - x[j][:2]) / self.radius, x[j][2]
+            ray_hi = ca.vertcat(ca.cos(th + hi), ca.sin(th + hi))
+            ray_lo = ca.vertcat(ca.cos(th + lo), ca.sin(th + lo))
+            out.append((ray_hi[0] * rel[1] - ray_hi[1] * rel[0], -ca.inf, 0.0))  # right of hi
+            out.append((ray_lo[0] * rel[1] - ray_lo[1] * rel[0], 0.0, ca.inf))  # left of lo
+        return out
+
+    def path_length(self, x) -> ca.SX:
+        """The victim's predicted path length over the horizon."""
+        return sum(self.soft_norm(x[j + 1][:2] - x[j][:2]) for j in range(self.horizon))
 
     @staticmethod
     def soft_norm(v, eps: float = 1e-6):

@@ -12,11 +12,7 @@ Algorithm 2 is kept.
 
 from __future__ import annotations
 
-import casadi as ca
-
 from mpcattack.planners.mpc import RecedingHorizon
-
-SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the half-angles
 
 
 class MPCP1(RecedingHorizon):
@@ -26,19 +22,10 @@ class MPCP1(RecedingHorizon):
         return self.common_constraints(P, x, pa_now)
 
     def soft_constraints(self, P, x, pa_now):
-        out = self.distance_band(P, x, SECTOR_MARGIN * self.radius)
-        lo, hi = (SECTOR_MARGIN * a for a in self.alpha)
-        for j in range(self.horizon):
-            rel, th = (P[:, j] - x[j][:2]) / self.radius, x[j][2]
-            ray_hi = ca.vertcat(ca.cos(th + hi), ca.sin(th + hi))
-            ray_lo = ca.vertcat(ca.cos(th + lo), ca.sin(th + lo))
-            out.append((ray_hi[0] * rel[1] - ray_hi[1] * rel[0], -ca.inf, 0.0))  # right of hi
-            out.append((ray_lo[0] * rel[1] - ray_lo[1] * rel[0], 0.0, ca.inf))  # left of lo
-        return out
+        return self.sector(P, x)
 
     def cost(self, P, x, pa_now, trap):
-        path = sum(self.soft_norm(x[j + 1][:2] - x[j][:2]) for j in range(self.horizon))
-        return path + self.soft_norm(x[-1][:2] - trap)
+        return self.path_length(x) + self.soft_norm(x[-1][:2] - trap)
 
 
 __all__ = ["MPCP1"]

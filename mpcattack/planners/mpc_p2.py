@@ -7,6 +7,11 @@ re-enter as mpc-p1 does). Cost: the L0 norm of the moves
 relaxed to a sum of smoothed norms (maximum hands-off control), weighted by ``move_weight``
 per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``. A planned first move shorter than
 ``idle_tolerance`` (a share of mu T~) is executed as exactly zero: an idle step.
+
+Options that bring in parts of P1: ``path_weight`` adds that multiple of the victim's predicted
+path length (mpc-p1's cost-to-go shaping); ``sector=True`` replaces the (27d) band by mpc-p1's
+soft sector constraints (inside the band, so P2's constraints still hold), keeping the plan
+where the surrogate was learned; ``reenter=True`` heads back to eq. (21) from outside it.
 """
 
 from __future__ import annotations
@@ -22,9 +27,14 @@ class MPCP2(RecedingHorizon):
     name = "mpc-p2"
 
     def __init__(self, trap, seed: int = 0, move_weight: float = 0.05,
-                 idle_tolerance: float = 0.1, reenter: bool = False, **options) -> None:
+                 idle_tolerance: float = 0.1, path_weight: float = 0.0, sector: bool = False,
+                 reenter: bool = False, **options) -> None:
         super().__init__(trap, seed, reenter=reenter, **options)
+        if move_weight < 0 or path_weight < 0:
+            raise ValueError(f"move_weight, path_weight: must be >= 0 (got {move_weight}, "
+                             f"{path_weight})")
         self.move_weight, self.idle_tolerance = move_weight, idle_tolerance
+        self.path_weight, self.in_sector_only = path_weight, sector
 
     def on_reset(self) -> None:
         super().on_reset()
@@ -34,12 +44,15 @@ class MPCP2(RecedingHorizon):
         return self.common_constraints(P, x, pa_now)
 
     def soft_constraints(self, P, x, pa_now):
+        if self.in_sector_only:
+            return self.sector(P, x)
         return self.distance_band(P, x, self.sc.attacker.safety_distance_max)
 
     def cost(self, P, x, pa_now, trap):
         eps = 1e-3 * self.reach  # smoothing of the norm at zero
         moves = sum(self.soft_norm(u, eps) for u in self.moves(P, pa_now)) / self.reach
-        return self.move_weight * moves + self.soft_norm(x[-1][:2] - trap)
+        path = self.path_weight * self.path_length(x) if self.path_weight else 0.0
+        return self.move_weight * moves + path + self.soft_norm(x[-1][:2] - trap)
 
     def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
         if np.hypot(*(plan[:, 0] - d.attacker)) < self.idle_tolerance * self.reach:

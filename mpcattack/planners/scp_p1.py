@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.attack import Decision
-from mpcattack.planners.mpc_p1 import SECTOR_MARGIN
+from mpcattack.planners.mpc import SECTOR_MARGIN
 from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SamplingShortest
 
