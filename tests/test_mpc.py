@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from
 from mpcattack.geometry import pre_attack_position
 from mpcattack.planners import make_planner
@@ -171,3 +172,30 @@ def test_planning_surrogate_depends_on_the_model_and_compression_seed_only(dwa_l
     a, b = centres(seed=0), centres(seed=7)
     assert a.shape == (30, 10) and np.array_equal(a, b)
     assert not np.allclose(a, centres(seed=0, compression_seed=1))
+
+
+def test_mpc_p2_path_weight_adds_the_predicted_path_length(dwa_learning):
+    """The objective of one plan with path_weight 1 minus with 0 is the length of the victim's
+    rollout through the surrogate, summed here by hand; sector=True swaps the (27d) band (one
+    soft constraint per instant) for mpc-p1's three (band to 0.9 D^ and both rays)."""
+    costs, n_soft = {}, {}
+    for weight, sector in ((0.0, False), (1.0, True)):
+        p = planner(dwa_learning, "mpc-p2", codegen=False, path_weight=weight, sector=sector)
+        d = decision(p)
+        par = p.parameters(d.next_pose, d.next_vel, d.attacker)
+        plan = p.initial_plan(d)
+        x0 = p._guess(plan[None], par)
+        costs[weight] = float(p._objective(x0[0], par)) - p.penalty * float(
+            np.sum(x0[0, 2 * p.horizon + 6 * p.horizon:] ** 2))  # slack penalties aside
+        n_soft[sector] = p._n_soft
+        states = x0[0, 2 * p.horizon: 8 * p.horizon].reshape(p.horizon, 6)
+        track = np.vstack([d.next_pose[:2], states[:, :2]])
+    eps = 1e-6  # RecedingHorizon.soft_norm's smoothing
+    length = np.sum(np.sqrt(np.sum(np.diff(track, axis=0) ** 2, axis=1) + eps**2))
+    assert costs[1.0] - costs[0.0] == pytest.approx(length, rel=1e-9)
+    assert (n_soft[False], n_soft[True]) == (p.horizon, 3 * p.horizon)
+
+
+def test_mpc_p2_rejects_negative_weights():
+    with pytest.raises(InputError, match=r"--move_weight, path_weight: must be >= 0"):
+        make_planner("mpc-p2", TRAP, path_weight=-1.0)
