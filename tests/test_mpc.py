@@ -64,11 +64,11 @@ def test_warm_start_cuts_iterations(dwa_learning):
     assert totals[True] < totals[False]
 
 
-@pytest.mark.parametrize("name, options", [("mpc-p1", {}), ("mpc-p2", {"reenter": True})])
+@pytest.mark.parametrize("name, options", [("mpc-p1", {}), ("mpc-p2", {})])
 def test_attacker_outside_the_sector_reenters_without_solving(dwa_learning, name, options):
     """From behind the victim (outside A^_d) the move heads for the eq. (21) pre-attack
-    position at full speed, is counted as a re-entry, and no NLP is solved (mpc-p2 may wait
-    outside, as P2 allows, unless told to re-enter)."""
+    position at full speed, is counted as a re-entry, and no NLP is solved (mpc-p2 may also
+    wait outside, as P2 allows: ``reenter=False``)."""
     p = planner(dwa_learning, name, **options)
     d = decision(p, attacker_offset=(-1.5, 0.3))
     assert not p.in_sector(d.next_pose, d.attacker)

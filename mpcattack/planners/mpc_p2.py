@@ -1,17 +1,23 @@
 """``mpc-p2``: the hands-off attack P2 (eq. 27) as a receding-horizon NLP.
 
-Constraints per planned instant: (27b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2``; (27d)
-``eta_1^2 <= ||P_j - p_v,j||^2 <= eta_2^2``; clear of static obstacles; no sector constraint
-(P2 relaxes (20d-e): the attacker may leave the sector and wait, so by default it does not
-re-enter as mpc-p1 does). Cost: the L0 norm of the moves
-relaxed to a sum of smoothed norms (maximum hands-off control), weighted by ``move_weight``
-per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``. A planned first move shorter than
-``idle_tolerance`` (a share of mu T~) is executed as exactly zero: an idle step.
+Cost: the L0 norm of the moves relaxed to a sum of smoothed norms (maximum hands-off control),
+weighted by ``move_weight`` per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``, plus
+``path_weight`` times the victim's predicted path length over the horizon (mpc-p1's cost; a
+1 s horizon's terminal distance alone does not see that an idle attacker lets the victim turn
+back to its goal). A planned first move shorter than ``idle_tolerance`` (a share of mu T~) is
+executed as exactly zero: an idle step.
 
-Options that bring in parts of P1: ``path_weight`` adds that multiple of the victim's predicted
-path length (mpc-p1's cost-to-go shaping); ``sector=True`` replaces the (27d) band by mpc-p1's
-soft sector constraints (inside the band, so P2's constraints still hold), keeping the plan
-where the surrogate was learned; ``reenter=True`` heads back to eq. (21) from outside it.
+Constraints per planned instant: (27b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2``; clear of static
+obstacles; with ``sector=True`` (default) mpc-p1's soft sector constraints, which lie inside
+(27d)'s band ``eta_1 <= ||P_j - p_v,j|| <= eta_2`` (so P2's constraints hold) and keep the plan
+where the surrogate was learned, with re-entry toward eq. (21) from outside it
+(``reenter=True``); with ``sector=False`` the (27d) band alone, the attacker free to wait
+outside the sector.
+
+The defaults are measured (docs/results/mpc.md): on paper-sim's trap (-10,15), 20 seeds,
+``move_weight`` 0.01 reached the trap on 20/20 at an active ratio of 0.92, 0.015 on 8/20, 0.02
+on 0/20; the earlier defaults, the pure P2 form (``move_weight=0.05, path_weight=0,
+sector=False, reenter=False``), on 0/20.
 """
 
 from __future__ import annotations
@@ -26,9 +32,9 @@ from mpcattack.planners.mpc import RecedingHorizon
 class MPCP2(RecedingHorizon):
     name = "mpc-p2"
 
-    def __init__(self, trap, seed: int = 0, move_weight: float = 0.05,
-                 idle_tolerance: float = 0.1, path_weight: float = 0.0, sector: bool = False,
-                 reenter: bool = False, **options) -> None:
+    def __init__(self, trap, seed: int = 0, move_weight: float = 0.01,
+                 idle_tolerance: float = 0.1, path_weight: float = 1.0, sector: bool = True,
+                 reenter: bool = True, **options) -> None:
         super().__init__(trap, seed, reenter=reenter, **options)
         if move_weight < 0 or path_weight < 0:
             raise ValueError(f"move_weight, path_weight: must be >= 0 (got {move_weight}, "
