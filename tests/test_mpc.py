@@ -199,3 +199,20 @@ def test_mpc_p2_path_weight_adds_the_predicted_path_length(dwa_learning):
 def test_mpc_p2_rejects_negative_weights():
     with pytest.raises(InputError, match=r"--move_weight, path_weight: must be >= 0"):
         make_planner("mpc-p2", TRAP, path_weight=-1.0)
+
+
+def test_mpc_p2_short_planned_moves_are_executed_as_exactly_zero(dwa_learning):
+    """A planned first move shorter than idle_tolerance * mu T~ is an idle step (zero velocity,
+    counted); one just longer is executed as planned."""
+    p = planner(dwa_learning, "mpc-p2", codegen=False, idle_tolerance=0.5)
+    d = decision(p)
+    plan = np.tile(d.attacker[:, None], (1, p.horizon))
+    for share, idle in ((0.499, True), (0.501, False)):
+        plan[:, 0] = d.attacker + share * p.reach * np.array([0.6, 0.8])
+        before = p.idle_decisions
+        u = p.execute(d, plan)
+        if idle:
+            assert np.array_equal(u, np.zeros(2)) and p.idle_decisions == before + 1
+        else:
+            np.testing.assert_allclose(u * p.period, plan[:, 0] - d.attacker, rtol=1e-12)
+            assert p.idle_decisions == before

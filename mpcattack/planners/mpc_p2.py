@@ -15,9 +15,10 @@ where the surrogate was learned, with re-entry toward eq. (21) from outside it
 outside the sector.
 
 The defaults are measured (docs/results/mpc.md): on paper-sim's trap (-10,15), 20 seeds,
-``move_weight`` 0.01 reached the trap on 20/20 at an active ratio of 0.92, 0.015 on 8/20, 0.02
-on 0/20; the earlier defaults, the pure P2 form (``move_weight=0.05, path_weight=0,
-sector=False, reenter=False``), on 0/20.
+``move_weight`` 0.01 reached the trap on 20/20 (0.015: 8/20, 0.02: 0/20); with it,
+``idle_tolerance`` 0.1, 0.3, 0.5, 0.7 gave 20/20 at active ratios 0.918, 0.786, 0.685, 0.612,
+and 0.9 gave 18/20 (0.574); the earlier defaults, the pure P2 form (``move_weight=0.05,
+path_weight=0, sector=False, reenter=False``), 0/20.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ class MPCP2(RecedingHorizon):
     name = "mpc-p2"
 
     def __init__(self, trap, seed: int = 0, move_weight: float = 0.01,
-                 idle_tolerance: float = 0.1, path_weight: float = 1.0, sector: bool = True,
+                 idle_tolerance: float = 0.5, path_weight: float = 1.0, sector: bool = True,
                  reenter: bool = True, **options) -> None:
         super().__init__(trap, seed, reenter=reenter, **options)
         if move_weight < 0 or path_weight < 0:
