@@ -58,22 +58,20 @@ PLANNERS = (("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen
             ("scp-p1", "scp-p1", {}), ("sampling-shortest", "sampling-shortest", {}))
 
 
-class TimedSolver:
-    """Wraps a CasADi nlpsol: records the arguments (start, duals, parameters) and the seconds
-    of every call, so each solve can be replayed exactly."""
+class RecordedSolver:
+    """Wraps a CasADi nlpsol: records the arguments (start, duals, parameters) of every call,
+    so each solve can be replayed exactly (and timed side by side with do-mpc)."""
 
     def __init__(self, solver) -> None:
         self.solver, self.calls = solver, []
 
     def __call__(self, **kwargs):
-        t0 = time.perf_counter()
-        out = self.solver(**kwargs)
-        self.calls.append((kwargs, time.perf_counter() - t0))
-        return out
+        self.calls.append(kwargs)
+        return self.solver(**kwargs)
 
     def replay(self, i: int) -> bool:
         """Solve call i again with its recorded arguments; True if it converged."""
-        self.solver(**self.calls[i][0])
+        self.solver(**self.calls[i])
         return bool(self.solver.stats()["success"])
 
     def stats(self):
@@ -90,7 +88,7 @@ def closed_loop(name, scenario, victim, knowledge, trap, seed, **options):
             build()
             agent.build_s = time.perf_counter() - t0
             if hasattr(agent, "_solver"):
-                agent._solver = TimedSolver(agent._solver)
+                agent._solver = RecordedSolver(agent._solver)
 
         agent._build = timed_build
     agent.solve_ms = []  # attack decisions that ran the optimiser (not re-entries)
@@ -174,7 +172,7 @@ def do_mpc_stepper(mpc, calls):
     """``step(i)``: do-mpc's ``make_step`` from recorded solve i's state (its own warm start
     from its previous solve, so the calls must come in order); True if it converged."""
     def step(i: int) -> bool:
-        par = np.asarray(calls[i][0]["p"], dtype=float).ravel()
+        par = np.asarray(calls[i]["p"], dtype=float).ravel()
         x0 = par[:8].reshape(-1, 1)  # victim pose, velocity state, attacker position
         if i == 0:
             mpc.x0 = x0

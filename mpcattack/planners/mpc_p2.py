@@ -41,7 +41,7 @@ class MPCP2(RecedingHorizon):
             raise ValueError(f"move_weight, path_weight: must be >= 0 (got {move_weight}, "
                              f"{path_weight})")
         self.move_weight, self.idle_tolerance = move_weight, idle_tolerance
-        self.path_weight, self.in_sector_only = path_weight, sector
+        self.path_weight, self.use_sector = path_weight, sector
 
     def on_reset(self) -> None:
         super().on_reset()
@@ -51,7 +51,7 @@ class MPCP2(RecedingHorizon):
         return self.common_constraints(P, x, pa_now)
 
     def soft_constraints(self, P, x, pa_now):
-        if self.in_sector_only:
+        if self.use_sector:
             return self.sector(P, x)
         return self.distance_band(P, x, self.sc.attacker.safety_distance_max)
 
