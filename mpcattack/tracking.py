@@ -18,16 +18,17 @@ from mpcattack.geometry import wrap_angle
 from mpcattack.scenarios.model import Scenario
 
 
-def make_tracker(kinematics: str, scenario: Scenario):
-    """The attacker's online tracker for a victim of the given kinematics."""
+def make_tracker(kinematics: str, scenario: Scenario, offline: bool = False):
+    """The attacker's online tracker for a victim of the given kinematics; ``offline``: the
+    filter under the RTS smoother that builds the learning data (``learning.smoother_accel``
+    in place of ``learning.tracker_accel``)."""
     sc = scenario
     sigma = max(sc.sensor.noise_sigma, 1e-6 * sc.learning.remote_distance)
+    accel = sc.learning.smoother_accel if offline else sc.learning.tracker_accel
     if kinematics == "unicycle":
-        return UnicycleUKF(
-            sc.timing.sensor_period, sigma, sc.learning.tracker_accel**2,
-            sc.learning.tracker_yaw_accel**2,
-        )
-    return ConstantVelocityKF(sc.timing.sensor_period, sigma, sc.learning.tracker_accel**2)
+        return UnicycleUKF(sc.timing.sensor_period, sigma, accel**2,
+                           sc.learning.tracker_yaw_accel**2)
+    return ConstantVelocityKF(sc.timing.sensor_period, sigma, accel**2)
 
 
 def track_view(kinematics: str, x: NDArray, P: NDArray) -> tuple[NDArray, float, float, float]:

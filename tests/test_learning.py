@@ -566,3 +566,33 @@ def test_learn_end_to_end_paper_sim():
     assert _same(_without_seconds(m), _without_seconds(again.metrics))
     q = res.dataset.q_in
     assert np.array_equal(res.model.predict(q), again.model.predict(q))
+
+
+@pytest.mark.parametrize("kinematics", ["holonomic", "unicycle"])
+def test_offline_smoother_uses_smoother_accel(kinematics):
+    """The filter under the learning data's RTS smoother is the tracker built with
+    ``learning.smoother_accel``; the online tracker keeps ``learning.tracker_accel``."""
+    from dataclasses import replace
+
+    from estimation import ConstantVelocityKF, UnicycleUKF
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.tracking import make_tracker
+
+    sc = load_scenario("paper-sim")
+    sc = replace(sc, learning=replace(sc.learning, tracker_accel=1.0, smoother_accel=0.25))
+    rng = np.random.default_rng(3)
+    t = np.arange(60) * sc.timing.sensor_period
+    z = np.column_stack([0.5 * t + 0.3 * np.sin(t), 0.2 * t]) + rng.normal(0, 0.02, (60, 2))
+    sigma, dt, yaw = sc.sensor.noise_sigma, sc.timing.sensor_period, sc.learning.tracker_yaw_accel
+
+    def by_hand(accel):
+        if kinematics == "unicycle":
+            return UnicycleUKF(dt, sigma, accel**2, yaw**2)
+        return ConstantVelocityKF(dt, sigma, accel**2)
+
+    offline = make_tracker(kinematics, sc, offline=True).smooth(z)[0]
+    online = make_tracker(kinematics, sc).smooth(z)[0]
+    np.testing.assert_array_equal(offline, by_hand(0.25).smooth(z)[0])
+    np.testing.assert_array_equal(online, by_hand(1.0).smooth(z)[0])
+    ok = np.isfinite(offline[:, 0])
+    assert np.abs(offline[ok] - online[ok]).max() > 1e-4  # the setting does reach the smoother

@@ -52,6 +52,14 @@ def test_paper_sim_values():
     assert (k.arrival_tolerance, k.entry_threshold) == (0.3, 0.2)
     assert k.traps == ((5.0, 12.0), (-10.0, 15.0))
     assert sc.obstacles == ()
+    assert (sc.learning.tracker_accel, sc.learning.smoother_accel) == (1.0, 0.5)
+
+
+def test_smoother_accel_defaults_to_the_tracker_s(tmp_path):
+    """Left out, the offline smoother takes the online tracker's acceleration std."""
+    (path,) = _drop_line(tmp_path, "smoother_accel = 0.5 ")
+    learning = load_scenario(path).learning
+    assert learning.smoother_accel == learning.tracker_accel == 1.0
 
 
 @pytest.mark.parametrize("name", LAB)
@@ -142,6 +150,10 @@ BAD = {
     "zero_mu": (
         lambda t: _edit(t, "max_speed = 1.2 ", "max_speed = 0 "),
         ["attacker.max_speed", "> 0"],
+    ),
+    "negative_smoother_accel": (
+        lambda t: _edit(t, "smoother_accel = 0.5 ", "smoother_accel = -0.5 "),
+        ["learning.smoother_accel", "> 0", "-0.5"],
     ),
 }
 

@@ -89,7 +89,8 @@ def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Vi
         rows = np.flatnonzero(trial == t)
         if len(rows) < 4:
             continue
-        states, covs = make_tracker(kinematics, scenario).smooth(traj.observation[rows])
+        smoother = make_tracker(kinematics, scenario, offline=True)
+        states, covs = smoother.smooth(traj.observation[rows])
         for r, x, P in zip(rows, states, covs, strict=True):
             if np.isfinite(x[0]):
                 position[r], heading[r], speed[r], std[r] = track_view(kinematics, x, P)

@@ -248,13 +248,15 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     t.finish()
 
     t = top.table("learning", required=False)
+    tracker_accel = t.number("tracker_accel", gt=0, default=2.0 * v_max)
     learning = LearningConfig(
         t.integer("n_samples", ge=10, le=1_000_000, default=200),
         t.number("approach_step", gt=0, default=0.05 * radius_d),
         math.radians(t.number("sweep_step_deg", gt=0, le=90, default=5.0)),
         t.number("remote_distance", gt=radius_d, default=2.0 * radius_d),
-        t.number("tracker_accel", gt=0, default=2.0 * v_max),
+        tracker_accel,
         t.number("tracker_yaw_accel", gt=0, default=2.0 * w_max),
+        t.number("smoother_accel", gt=0, default=tracker_accel),
         t.integer("score_folds", ge=2, le=20, default=5),
         t.boolean("with_obstacles", default=False),
     )

@@ -96,6 +96,7 @@ class LearningConfig:
     remote_distance: float  # length; the attacker's prior upper bound on D (remote posture)
     tracker_accel: float  # length/s^2, white-noise acceleration std of the attacker's tracker
     tracker_yaw_accel: float  # rad/s^2, white-noise yaw acceleration std (unicycle tracker)
+    smoother_accel: float  # length/s^2, the same std for the offline RTS smoother that builds J
     score_folds: int  # K of the K-fold out-of-fold predictions that score the model
     with_obstacles: bool  # learn among the static obstacles (default: in the open, as the paper)
 
