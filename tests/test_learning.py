@@ -596,3 +596,31 @@ def test_offline_smoother_uses_smoother_accel(kinematics):
     np.testing.assert_array_equal(online, by_hand(1.0).smooth(z)[0])
     ok = np.isfinite(offline[:, 0])
     assert np.abs(offline[ok] - online[ok]).max() > 1e-4  # the setting does reach the smoother
+
+
+@pytest.mark.slow
+def test_checkpoint_resumes_across_smoother_settings_only(tmp_path, monkeypatch):
+    """A saved excitation run is reused when only the offline smoother changes (the run does
+    not depend on it), and the dataset then differs; a change the run depends on simulates."""
+    from dataclasses import replace
+
+    from mpcattack.learning import runner
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+
+    sc = load_scenario("paper-sim")
+    path = tmp_path / "excitation.npz"
+    first = runner.learn(sc, make_victim("dwa"), n_samples=30, progress=False, checkpoint=path)
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("simulated again")
+
+    monkeypatch.setattr(runner, "_excite", no_simulation)
+    smoother = replace(sc, learning=replace(sc.learning, smoother_accel=0.25))
+    again = runner.learn(smoother, make_victim("dwa"), n_samples=30, progress=False,
+                         checkpoint=path)
+    np.testing.assert_array_equal(again.trajectory.observation, first.trajectory.observation)
+    assert np.abs(again.dataset.q_in - first.dataset.q_in).max() > 1e-6
+    with pytest.raises(AssertionError, match="simulated again"):
+        runner.learn(sc, make_victim("dwa"), n_samples=30, sigma=0.03, progress=False,
+                     checkpoint=path)

@@ -85,7 +85,8 @@ def learn(
 
     With ``checkpoint`` (an ``.npz`` path) the excitation run is saved there and a later call
     with the same scenario, victim, samples, seed and noise resumes from it instead of
-    simulating again (fitting and scoring are recomputed; they are deterministic).
+    simulating again (fitting and scoring are recomputed; they are deterministic). A different
+    ``learning.smoother_accel`` reuses the run too: only the offline smoothing depends on it.
     """
     start = time.perf_counter()
     if sigma is not None:
@@ -97,8 +98,10 @@ def learn(
         raise InputError(f"--samples: must be an integer >= 10 (got {n})")
     kinematics = victim.kinematics
     victim_name = getattr(victim, "name", type(victim).__name__)
+    # the excitation run does not depend on the offline smoother, so a new smoother reuses it
+    run_scenario = replace(scenario, learning=replace(scenario.learning, smoother_accel=0.0))
     key = {"scenario": scenario.name, "victim": victim_name, "n_samples": n, "seed": seed,
-           "scenario_sha256": hashlib.sha256(repr(scenario).encode()).hexdigest()}
+           "scenario_sha256": hashlib.sha256(repr(run_scenario).encode()).hexdigest()}
     traj = _resume(checkpoint, key)
     if traj is None:
         traj = _excite(scenario, victim, n, seed, progress)
