@@ -52,15 +52,14 @@ def test_paper_sim_values():
     assert (k.arrival_tolerance, k.entry_threshold) == (0.3, 0.2)
     assert k.traps == ((5.0, 12.0), (-10.0, 15.0))
     assert sc.obstacles == ()
-    # left out, the offline smoother takes the online tracker's acceleration std
-    assert sc.learning.smoother_accel == sc.learning.tracker_accel == 1.0
+    assert (sc.learning.tracker_accel, sc.learning.smoother_accel) == (1.0, 0.5)
 
 
-def test_smoother_accel_is_read(tmp_path):
-    (path,) = _edit(tmp_path, "tracker_yaw_accel = 3.0 ",
-                    "smoother_accel = 0.5\ntracker_yaw_accel = 3.0 ")
+def test_smoother_accel_defaults_to_the_tracker_s(tmp_path):
+    """Left out, the offline smoother takes the online tracker's acceleration std."""
+    (path,) = _drop_line(tmp_path, "smoother_accel = 0.5 ")
     learning = load_scenario(path).learning
-    assert (learning.tracker_accel, learning.smoother_accel) == (1.0, 0.5)
+    assert learning.smoother_accel == learning.tracker_accel == 1.0
 
 
 @pytest.mark.parametrize("name", LAB)
@@ -153,9 +152,7 @@ BAD = {
         ["attacker.max_speed", "> 0"],
     ),
     "negative_smoother_accel": (
-        lambda t: _edit(
-            t, "tracker_yaw_accel = 3.0 ", "smoother_accel = -0.5\ntracker_yaw_accel = 3.0 "
-        ),
+        lambda t: _edit(t, "smoother_accel = 0.5 ", "smoother_accel = -0.5 "),
         ["learning.smoother_accel", "> 0", "-0.5"],
     ),
 }
