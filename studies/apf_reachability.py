@@ -24,12 +24,17 @@ from mpcattack.victims.base import VictimState
 
 
 def settled_command(victim, position, heading, obstacle, speed, steps: int = 400) -> np.ndarray:
-    """The victim's velocity command (2,) after ``steps`` control steps at a fixed
-    ``position`` and sensor ``heading`` with one perceived ``obstacle`` (x, y, radius)."""
+    """The victim's velocity command (2,) once it stops changing (at most ``steps`` control
+    steps) at a fixed ``position`` and sensor ``heading`` with one perceived ``obstacle``
+    (x, y, radius)."""
     control = speed * np.array([np.cos(heading), np.sin(heading)])
     obstacles = np.asarray([obstacle], dtype=float)
     for _ in range(steps):
-        control = np.asarray(victim.step(VictimState(position, heading, control), obstacles))
+        new = np.asarray(victim.step(VictimState(position, heading, control), obstacles))
+        settled = np.abs(new - control).max() <= 1e-12 * speed
+        control = new
+        if settled:
+            break
     return control
 
 

@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from compare_planners import parse_seeds  # this folder's sibling study
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
@@ -46,21 +47,17 @@ def run_one(scenario: str, victim: str, seed: int, accel: float, out: Path) -> d
     return result
 
 
-def seeds_arg(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
-    return list(range(int(lo), int(hi or lo) + 1))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-sim")
     ap.add_argument("--victim", default="apf")
-    ap.add_argument("--seeds", type=seeds_arg, default=seeds_arg("0-4"), help="e.g. 0-9")
+    ap.add_argument("--seeds", nargs="+", default=["0-4"], help="e.g. 0-9 or 0,3,5")
     ap.add_argument("--accels", type=float, nargs="+", default=[0.5, 1.0],
                     help="smoother_accel values, length/s^2")
     ap.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
     ap.add_argument("--out", type=Path, default=Path("runs/smoother"))
     args = ap.parse_args()
+    args.seeds = parse_seeds(args.seeds)
     if any(not a > 0 for a in args.accels):
         raise SystemExit(f"--accels: must be > 0 (got {args.accels})")
     args.out.mkdir(parents=True, exist_ok=True)
