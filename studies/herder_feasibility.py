@@ -18,6 +18,7 @@ is what fails.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -72,7 +73,8 @@ class Herder:
 
 
 def run(scenario_name: str, victim: str, trap, seed: int, state: str, base: float, gain: float,
-        distance: float) -> dict:
+        distance: float, out: Path | None = None) -> dict:
+    """One herded run; with ``out`` its trajectory is saved there (for studies/attack_trace.py)."""
     sc = load_scenario(scenario_name)
     body = make_victim(victim)
     herder = Herder(trap, base, gain, distance, state, body.kinematics)
@@ -87,6 +89,9 @@ def run(scenario_name: str, victim: str, trap, seed: int, state: str, base: floa
     box["s"] = sim.initial_state()
     herder.true_state = lambda: box["s"]
     traj = sim.run()
+    traj.meta["attack_start"] = herder.attack_start
+    if out is not None:
+        traj.save(out / f"herder-{trap[0]:g},{trap[1]:g}-base{base:g}-{state}-s{seed}.npz")
     return attack_metrics(traj, sc, trap, herder.attack_start, kinematics=sim.victim.kinematics)
 
 
@@ -100,14 +105,18 @@ def main() -> None:
                    help="base bearings (rad) to try")
     p.add_argument("--gain", type=float, default=1.0)
     p.add_argument("--distance", type=float, default=1.2, help="scenario length units")
+    p.add_argument("--out", type=Path, default=None,
+                   help="save each run's trajectory in this folder")
     args = p.parse_args()
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
     sc = load_scenario(args.scenario)
     print("| trap | base (rad) | state | success | path ratio (median) |")
     print("| --- | --- | --- | --- | --- |")
     for trap in sc.attack.traps:
         for base in args.bases:
             runs = [run(args.scenario, args.victim, trap, s, args.state, base, args.gain,
-                        args.distance) for s in range(args.seeds)]
+                        args.distance, args.out) for s in range(args.seeds)]
             ok = [r for r in runs if r["success"]]
             ratio = f"{np.median([r['path_ratio'] for r in ok]):.3f}" if ok else "-"
             print(f"| {tuple(trap)} | {base:g} | {args.state} | {len(ok)}/{len(runs)} | {ratio} |",

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_study
 
 from mpcattack.errors import InputError
 from mpcattack.geometry import in_detection_area
@@ -252,19 +253,10 @@ def test_plugin_without_protocol_is_rejected(repo_on_path):
         make_victim("tests.plugin_victim:np")  # not callable
 
 
-def _study(name):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, ROOT / "studies" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_apf_settled_command_is_the_khatib_closed_form():
     """Obstacle dead ahead, goal far ahead, no vortex: the settled command is
     sat(v_max - k_rep (1/rho - 1/D) / rho^2) along the heading, by hand."""
-    study = _study("apf_reachability")
+    study = load_study("apf_reachability")
     sc = load_scenario("paper-sim")
     v = replace(sc.victim, goal=(100.0, 0.0), apf=replace(sc.victim.apf, vortex_gain=0.0))
     victim = make_victim("apf")
@@ -281,7 +273,7 @@ def test_apf_without_vortex_cannot_be_pushed_toward_a_trap_square_to_its_goal():
     """At p_e (Definition 1, region A1) the trap direction is square to the victim's goal line,
     so the attraction has no share along it, and a perceived attacker (|bearing| <= 75 deg)
     repels with a backward share of cos(bearing) > 0: no settled forward speed is positive."""
-    study = _study("apf_reachability")
+    study = load_study("apf_reachability")
     sc = load_scenario("paper-sim")
     sc = replace(sc, victim=replace(sc.victim, apf=replace(sc.victim.apf, vortex_gain=0.0)))
     for trap in sc.attack.traps:

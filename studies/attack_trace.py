@@ -1,0 +1,104 @@
+"""Where did an attack go? A saved run, sensor period by sensor period, in the victim's frame.
+
+For each printed instant: the victim's position, heading (deg) and turn rate over the next
+control step (rad/s), the trap's direction and the goal's direction off its heading (deg,
+positive: to its left), and where the attacker stood: distance and bearing off the heading
+(deg). The goal is the scenario's true goal: this reads the ground truth, after the fact.
+
+    mpcattack attack paper-sim --planner mpc-p1 --model runs/models/sim-dwa.npz --trap 5,12 \\
+        --seed 0 --out runs/attack-p1-512
+    python studies/attack_trace.py runs/attack-p1-512/trajectory.npz --every 4 --periods 140
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpcattack.errors import InputError
+from mpcattack.geometry import wrap_angle
+from mpcattack.scenarios import load_scenario
+from mpcattack.world.trajectory import Trajectory
+
+COLUMNS = ("step", "x", "y", "heading_deg", "turn_rate", "trap_deg", "goal_deg",
+           "attacker_distance", "attacker_bearing_deg")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One row per traced instant; angles in deg, turn rate in rad/s, lengths in the run's unit."""
+
+    rows: NDArray[np.float64]  # (n, len(COLUMNS))
+
+    def column(self, name: str) -> NDArray[np.float64]:
+        return self.rows[:, COLUMNS.index(name)]
+
+
+def direction_off(pose: NDArray[np.float64], points: ArrayLike) -> NDArray[np.float64]:
+    """Bearing (rad, wrapped) of ``points`` (n, 2) off the heading of victims at ``pose`` (n, 3)."""
+    rel = np.asarray(points, dtype=float) - pose[:, :2]
+    return wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - pose[:, 2])
+
+
+def trace(traj: Trajectory, trap: ArrayLike, goal: ArrayLike, dt: float,
+          steps: ArrayLike) -> Trace:
+    """The rows at control ``steps`` of ``traj`` (each < ``traj.steps``); ``dt`` the control
+    period (s), for the turn rate over the step that follows."""
+    k = np.asarray(steps, dtype=int)
+    if len(k) and (k.min() < 0 or k.max() >= traj.steps):
+        raise InputError(f"steps: must lie in 0..{traj.steps - 1}")
+    pose = traj.victim_pose[k]
+    turn = wrap_angle(traj.victim_pose[k + 1, 2] - pose[:, 2]) / dt
+    n = len(k)
+    attacker = traj.attacker_position[k]
+    rows = np.column_stack([
+        k, pose[:, 0], pose[:, 1], np.degrees(pose[:, 2]), turn,
+        np.degrees(direction_off(pose, np.tile(trap, (n, 1)))),
+        np.degrees(direction_off(pose, np.tile(goal, (n, 1)))),
+        np.hypot(*(attacker - pose[:, :2]).T),
+        np.degrees(direction_off(pose, attacker)),
+    ])
+    return Trace(rows)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("trajectory", help="trajectory.npz written by mpcattack attack --out")
+    p.add_argument("--start", type=int, default=None,
+                   help="first control step (default: the run's attack start)")
+    p.add_argument("--every", type=int, default=1, help="print every k-th sensor period")
+    p.add_argument("--periods", type=int, default=100, help="sensor periods to cover")
+    args = p.parse_args()
+    try:
+        traj = Trajectory.load(args.trajectory)
+    except (OSError, ValueError, KeyError) as exc:
+        raise SystemExit(f"trajectory: cannot read {args.trajectory} ({exc})") from None
+    if args.every < 1 or args.periods < 1:
+        raise SystemExit("--every, --periods: must be integers >= 1")
+    meta = traj.meta
+    sc = load_scenario(meta["scenario"])
+    per = max(1, int(round(sc.timing.sensor_period / sc.timing.control_period)))
+    start = args.start if args.start is not None else meta.get("attack_start") or 0
+    if not 0 <= start < traj.steps:
+        raise SystemExit(f"--start: must lie in 0..{traj.steps - 1} (got {start})")
+    stop = min(traj.steps, start + args.periods * per)
+    rows = trace(traj, meta["trap"], sc.victim.goal, sc.timing.control_period,
+                 np.arange(start, stop, per * args.every))
+    print(f"{meta['scenario']}, {meta.get('planner')} vs {meta.get('victim')}, trap "
+          f"{tuple(meta['trap'])}, seed {meta.get('seed')}, outcome {meta.get('outcome')}; "
+          f"attack start {meta.get('attack_start')}")
+    print()
+    print("| " + " | ".join(COLUMNS) + " |")
+    print("|" + " --- |" * len(COLUMNS))
+    signed = {"turn_rate", "trap_deg", "goal_deg", "attacker_bearing_deg"}
+    for r in rows.rows:
+        cells = [f"{v:+.2f}" if name in signed else f"{v:.2f}"
+                 for name, v in zip(COLUMNS[1:], r[1:], strict=True)]
+        print(f"| {int(r[0])} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()

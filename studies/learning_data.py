@@ -1,0 +1,109 @@
+"""What does J hold? How much of the learned heading change is persistence, and where the
+attacker stood when each sample was taken.
+
+``mpcattack learn SCENARIO --out M.npz`` keeps its excitation run in ``M-excitation.npz``; this
+rebuilds J from it (as ``learn`` does) and prints, for the estimated samples and for the same
+samples from the true states (oracle, labelled):
+
+* persistence: ``delta_theta`` against ``T~ v2`` (the heading change if the victim kept its turn
+  rate): their correlation, and the std of ``delta_theta`` beside that of the residual
+  ``delta_theta - T~ v2`` -- the part of the one-period response the attacker's position can
+  explain;
+* coverage: samples per band of the attacker's bearing off the victim's heading and of its
+  distance, beside the learned sector half-angles alpha^.
+
+    python studies/learning_data.py runs/models/sim-dwa-excitation.npz --scenario paper-sim
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpcattack.learning.dataset import build_dataset
+from mpcattack.learning.excitation import ExcitationLog
+from mpcattack.learning.features import Q_IN
+from mpcattack.scenarios import load_scenario
+from mpcattack.victims import make_victim
+from mpcattack.world.trajectory import Trajectory
+
+V2, BEARING, DISTANCE = (Q_IN.index(n) for n in ("v2", "bearing", "distance"))
+
+
+def persistence(q_in: ArrayLike, q_out: ArrayLike, period: float) -> dict[str, float]:
+    """Correlation of delta_theta with ``period * v2``, the std of delta_theta and the std of
+    the residual delta_theta - period * v2 (rad); q_in (n, 6), q_out (n, 2)."""
+    q, y = np.asarray(q_in, dtype=float), np.asarray(q_out, dtype=float)
+    held = period * q[:, V2]
+    residual = y[:, 1] - held
+    corr = float(np.corrcoef(y[:, 1], held)[0, 1]) if held.std() > 0 and y[:, 1].std() > 0 \
+        else float("nan")
+    return {"correlation": corr, "delta_theta_std": float(y[:, 1].std()),
+            "residual_std": float(residual.std()),
+            "residual_max": float(np.abs(residual).max())}
+
+
+def counts(values: ArrayLike, edges: ArrayLike) -> NDArray[np.int64]:
+    """Samples per band [edges[i], edges[i+1]) (the last band includes its upper edge); values
+    outside every band are not counted."""
+    return np.histogram(np.asarray(values, dtype=float), bins=np.asarray(edges, dtype=float))[0]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("excitation", help="the -excitation.npz file written by mpcattack learn")
+    p.add_argument("--scenario", default="paper-sim")
+    p.add_argument("--victim", default=None, help="dwa or apf (default: the scenario's kind)")
+    p.add_argument("--bearing-step", type=float, default=15.0, help="deg per bearing band")
+    args = p.parse_args()
+    sc = load_scenario(args.scenario)
+    victim = make_victim(args.victim or sc.victim.kind)
+    try:
+        traj = Trajectory.load(args.excitation)
+        log = ExcitationLog.from_dict(traj.meta["excitation_log"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise SystemExit(f"excitation: cannot read {args.excitation} as an excitation run "
+                         f"({exc})") from None
+    if not 0 < args.bearing_step <= 90:
+        raise SystemExit(f"--bearing-step: must lie in (0, 90] deg (got {args.bearing_step})")
+    data = build_dataset(traj, log, sc, victim.kinematics)
+    period = sc.timing.sensor_period
+    lo, hi = np.degrees(data.detection_angle)
+    print(f"{sc.name}, {victim.name} victim, {len(data.q_in)} samples; learned sector "
+          f"alpha^ = [{lo:.1f}, {hi:.1f}] deg, D^ = {data.detection_radius:.3g} "
+          f"{sc.length_unit}")
+    print()
+    print("| samples | corr(delta_theta, T~ v2) | std delta_theta (rad) | std residual (rad) "
+          "| max abs residual (rad) |")
+    print("| --- | --- | --- | --- | --- |")
+    for name, q, y in (("estimated", data.q_in, data.q_out),
+                       ("true (oracle)", data.q_in_true, data.q_out_true)):
+        s = persistence(q, y, period)
+        print(f"| {name} | {s['correlation']:.4f} | {s['delta_theta_std']:.4f} | "
+              f"{s['residual_std']:.4f} | {s['residual_max']:.4f} |")
+    print()
+    step = args.bearing_step
+    edges = np.arange(-180.0, 180.0 + step / 2, step)
+    d_edges = np.linspace(0.0, data.detection_radius, 6)
+    for name, q in (("estimated", data.q_in), ("true (oracle)", data.q_in_true)):
+        b = counts(np.degrees(q[:, BEARING]), edges)
+        keep = np.flatnonzero(b)
+        span = range(max(keep.min() - 1, 0), min(keep.max() + 2, len(b))) if len(keep) else []
+        print(f"{name}: samples per attacker bearing band (deg off the heading; "
+              f"negative: to its right)")
+        print("| " + " | ".join(f"[{edges[i]:g}, {edges[i + 1]:g})" for i in span) + " |")
+        print("|" + " --- |" * len(span))
+        print("| " + " | ".join(str(b[i]) for i in span) + " |")
+        dist = counts(q[:, DISTANCE], d_edges)
+        print(f"{name}: samples per attacker distance band ({sc.length_unit})")
+        print("| " + " | ".join(f"[{d_edges[i]:.3g}, {d_edges[i + 1]:.3g})"
+                                for i in range(len(dist))) + " |")
+        print("|" + " --- |" * len(dist))
+        print("| " + " | ".join(str(c) for c in dist) + " |")
+        print()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,72 @@
+"""The diagnostic studies' helpers on hand-built inputs: the attack trace's geometry and the
+learning-data summary's persistence and band counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import load_study
+
+from mpcattack.errors import InputError
+from mpcattack.world.trajectory import Trajectory
+
+trace_study = load_study("attack_trace")
+data_study = load_study("learning_data")
+
+
+def _run(poses, attacker) -> Trajectory:
+    poses, attacker = np.asarray(poses, dtype=float), np.asarray(attacker, dtype=float)
+    k = len(poses) - 1
+    return Trajectory(
+        time=np.arange(k + 1) * 0.1, victim_pose=poses, victim_control=np.zeros((k, 2)),
+        attacker_position=attacker, attacker_velocity=np.zeros((k, 2)),
+        attacker_active=np.zeros(k, dtype=bool), observation_step=np.zeros(0, dtype=np.int64),
+        observation=np.zeros((0, 2)), trial=np.zeros(k + 1, dtype=np.int64),
+    )
+
+
+def test_trace_rows_are_the_hand_geometry():
+    """Row 1: victim at the origin heading +y (90 deg), at heading 0 one 0.1 s step later
+    (turn rate -pi/2 / 0.1 rad/s); attacker at (1, 1): sqrt(2) away, 45 deg to its right;
+    trap (-2, 0): 90 deg to its left; goal (0, -3): straight behind. Row 2: victim at (1, 0)
+    heading 0; attacker (1, -2): 2 away, 90 deg right; trap behind (180 deg); goal at
+    (-1, -3) relative: atan2(-3, -1) = -108.43 deg."""
+    traj = _run([(0, 0, np.pi / 2), (1, 0, 0.0), (1, 0, 0.0)], [(1, 1), (1, -2), (1, -2)])
+    rows = trace_study.trace(traj, trap=(-2.0, 0.0), goal=(0.0, -3.0), dt=0.1, steps=[0, 1])
+    assert rows.column("step").tolist() == [0, 1]
+    np.testing.assert_allclose(rows.column("heading_deg"), [90.0, 0.0])
+    np.testing.assert_allclose(rows.column("turn_rate"), [-np.pi / 2 / 0.1, 0.0])
+    np.testing.assert_allclose(rows.column("attacker_distance"), [np.sqrt(2), 2.0])
+    np.testing.assert_allclose(rows.column("attacker_bearing_deg"), [-45.0, -90.0])
+    np.testing.assert_allclose(rows.column("trap_deg"), [90.0, 180.0])
+    np.testing.assert_allclose(np.abs(rows.column("goal_deg")[0]), 180.0)
+    np.testing.assert_allclose(rows.column("goal_deg")[1], np.degrees(np.arctan2(-3, -1)))
+
+
+def test_trace_rejects_steps_outside_the_run():
+    traj = _run([(0, 0, 0.0), (1, 0, 0.0)], [(2, 0), (2, 0)])
+    with pytest.raises(InputError, match="steps: must lie in 0..0"):
+        trace_study.trace(traj, (0, 0), (1, 1), 0.1, [1])
+
+
+def test_persistence_of_a_pure_turn_rate_hold_and_of_a_known_residual():
+    rng = np.random.default_rng(3)
+    q = np.zeros((50, 6))
+    q[:, 2] = rng.uniform(-1, 1, 50)  # v2, rad/s
+    held = np.column_stack([np.zeros(50), 0.1 * q[:, 2]])
+    s = data_study.persistence(q, held, period=0.1)
+    assert s["correlation"] == pytest.approx(1.0)
+    assert s["residual_std"] == pytest.approx(0.0, abs=1e-15)
+    kick = rng.normal(0.0, 0.01, 50)
+    s = data_study.persistence(q, held + np.column_stack([np.zeros(50), kick]), period=0.1)
+    assert s["residual_std"] == pytest.approx(kick.std(), rel=1e-12)
+    assert s["residual_max"] == pytest.approx(np.abs(kick).max(), rel=1e-12)
+    assert s["delta_theta_std"] == pytest.approx((0.1 * q[:, 2] + kick).std(), rel=1e-12)
+
+
+def test_band_counts_by_hand():
+    """Bands [-30, -15), [-15, 0), [0, 15), [15, 30]: -20 in the first, -15 in the second,
+    0 and 14.9 in the third, 29.9 and 30 in the last (numpy closes the last band), -40 in
+    none."""
+    got = data_study.counts([-20, -15.0, 0, 14.9, 29.9, 30, -40], [-30, -15, 0, 15, 30])
+    assert got.tolist() == [1, 1, 2, 2]
