@@ -7,13 +7,16 @@ base class does the rest of Algorithm 2 around it:
    through the learned model (``Predictor``), with the attacker where it is now: the victim's
    motion over the coming period is its reaction to the attacker's *current* position, so a move
    decided now acts on the victim from the next sensor instant on;
-2. before the attack, wait beside the entry point p_e (Definition 1, on the line T_g from the
-   victim's start to the *estimated* goal p^_g) on the side opposite the trap, level with the
-   pre-attack position of a victim at p_e but ``D^ + eta`` from p_e, so out of the sector of a
-   victim still coming (and out of its reach: a victim farther back is farther away);
-3. start the attack (a_s) when the estimated victim comes within r_d of p_e (Algorithm 2, line 6);
+2. before the attack, wait beside the start point p_s on the line T_g from the victim's start
+   to the *estimated* goal p^_g, on the side opposite the trap, level with the pre-attack
+   position of a victim at p_s but ``D^ + eta`` from p_s, so out of the sector of a victim still
+   coming (and out of its reach: a victim farther back is farther away). p_s is the entry
+   point p_e of Definition 1, or with ``lead`` > 0 the point that far before it along T_g (a
+   victim that turns slowly under attack needs to start turning before p_e to reach a trap
+   close beside T_g; the paper's path ratio is still measured from a_s against d_te);
+3. start the attack (a_s) when the estimated victim comes within r_d of p_s (Algorithm 2, line 6);
    a victim that misses the r_d disc (pushed off T_g, or T_g^ slightly off) starts the attack
-   when its progress along T_g passes p_e, and ``entry_rule`` records which rule fired;
+   when its progress along T_g passes p_s, and ``entry_rule`` records which rule fired;
 4. then move into the pre-attack position of eq. (21) and, once there, hand each decision to
    ``attack_move``. A planner whose attacker must stay in the sector calls ``reenter`` when it
    has dropped out: back toward the pre-attack position (``reentries`` counts it).
@@ -55,9 +58,13 @@ class AttackPlanner:
     name = "attack"
     start_rule = "entry"  # "entry": wait for p_e (Algorithm 2); "immediate": attack at once
 
-    def __init__(self, trap: ArrayLike, seed: int = 0) -> None:
+    def __init__(self, trap: ArrayLike, seed: int = 0, lead: float = 0.0) -> None:
+        """``lead``: how far before p_e along T_g the attack starts (length, >= 0; 0 is
+        Algorithm 2's entry point)."""
+        if not np.isfinite(lead) or lead < 0:
+            raise ValueError(f"lead: must be a length >= 0 (got {lead})")
         self.trap = np.asarray(trap, dtype=float).reshape(2)
-        self.seed = seed
+        self.seed, self.lead = seed, float(lead)
 
     # ---- protocol -------------------------------------------------------------------------
     def reset(self, scenario: Scenario, knowledge: Knowledge) -> None:
@@ -89,12 +96,13 @@ class AttackPlanner:
         left = np.array([-u[1], u[0]])
         self.track_dir = u
         self.far = -left if float((self.trap - self.start) @ left) > 0 else left
-        # wait level with the pre-attack position for a victim at p_e, just out of its reach
+        self.start_point = self.entry.position - self.lead * u  # p_s
+        # wait level with the pre-attack position for a victim at p_s, just out of its reach
         heading = float(np.arctan2(u[1], u[0]))
-        pre = self._pre_attack(np.array([*self.entry.position, heading])) - self.entry.position
+        pre = self._pre_attack(np.array([*self.start_point, heading])) - self.start_point
         along = float(pre @ u)
         side = np.sqrt(max((self.radius + self.eta) ** 2 - along**2, 0.0))
-        self.wait_spot = self.entry.position + along * u + side * self.far
+        self.wait_spot = self.start_point + along * u + side * self.far
         self.command = np.zeros(2)
         self.phase = "wait" if self.start_rule == "entry" else "approach"
         self.attack_start: int | None = None if self.start_rule == "entry" else 0
@@ -174,11 +182,11 @@ class AttackPlanner:
 
     # ---- internals ------------------------------------------------------------------------
     def _entered(self, victim: NDArray[np.float64]) -> bool:
-        if np.hypot(*(victim - self.entry.position)) <= self.sc.attack.entry_threshold:
+        if np.hypot(*(victim - self.start_point)) <= self.sc.attack.entry_threshold:
             self.entry_rule = "r_d"
             return True
-        if float((victim - self.entry.position) @ self.track_dir) >= 0.0:
-            self.entry_rule = "passed p_e"
+        if float((victim - self.start_point) @ self.track_dir) >= 0.0:
+            self.entry_rule = "passed p_e" if self.lead == 0 else "passed p_s"
             return True
         return False
 

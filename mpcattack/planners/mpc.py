@@ -60,7 +60,7 @@ class RecedingHorizon(SamplingShortest):
     interpreter, the same numbers about 1.4x slower; ``compression_seed`` the k-means seed of
     the compressed surrogate (not the run's seed: the planning model depends on the learned
     model only, so one compiled problem serves every run); ``solver_options`` extra nlpsol
-    options.
+    options; ``lead`` as :class:`~mpcattack.planners.attack.AttackPlanner`'s.
     """
 
     name = "mpc"
@@ -70,8 +70,8 @@ class RecedingHorizon(SamplingShortest):
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  codegen: bool = True, compression_seed: int = 0,
-                 solver_options: dict | None = None) -> None:
-        super().__init__(trap, seed)
+                 solver_options: dict | None = None, lead: float = 0.0) -> None:
+        super().__init__(trap, seed, lead)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
         if solver not in SOLVERS:
