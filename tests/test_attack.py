@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from mpcattack import experiment
+from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.geometry import entry_point, in_detection_area
 from mpcattack.metrics import attack_metrics, theorem4_check, theorem5_check, turning_radii
@@ -243,7 +244,7 @@ def _instrument(agent):
     return agent
 
 
-def _run(scenario, learned, planner, seed, max_steps=MAX_STEPS):
+def _run(scenario, learned, planner, seed, max_steps=MAX_STEPS, options=None):
     """``run_attack`` with the planner it builds instrumented; returns (result, planner)."""
     agents = []
 
@@ -255,7 +256,7 @@ def _run(scenario, learned, planner, seed, max_steps=MAX_STEPS):
         mp.setattr(experiment, "make_planner", make)
         result = run_attack(scenario, make_victim("dwa"), planner,
                             knowledge_from(learned.model, scenario), TRAP, seed=seed,
-                            max_steps=max_steps)
+                            planner_options=options, max_steps=max_steps)
     assert len(agents) == 1
     return result, agents[0]
 
@@ -351,25 +352,40 @@ def test_shortest_never_idles_by_choice(runs, seed):
     assert m["active_ratio"] > 0.9
 
 
+@pytest.fixture(scope="module")
+def lead_runs(paper_sim, dwa_learning):
+    """sampling-shortest starting 1.5 m before p_e (``lead``), cut 60 steps after the start."""
+    lead = 1.5
+    return {s: _run(paper_sim, dwa_learning, "sampling-shortest", s, max_steps=260,
+                    options={"lead": lead}) for s in SEEDS}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("planner", ["sampling-shortest", "sampling-handsoff"])
-def test_attack_starts_at_the_entry_point(runs, paper_sim, planner):
+@pytest.mark.parametrize("planner", ["sampling-shortest", "sampling-handsoff", "lead"])
+def test_attack_starts_at_the_entry_point(request, paper_sim, planner):
     """Algorithm 2 line 6: a_s is the first sensor instant at which the *estimated* victim is
     within r_d of p_e (the planner's p_e, from its estimated goal); the true victim is then
     within r_d + 3 sigma. A victim that misses the disc starts the attack when it passes p_e
-    along T_g (``entry_rule``)."""
+    along T_g (``entry_rule``). With ``lead`` the same holds for p_s, lead before p_e along
+    T_g, and the victim starts about lead / v_max = 2.5 s (25 steps) earlier."""
     r_d = paper_sim.attack.entry_threshold
     sigma = paper_sim.sensor.noise_sigma
-    by_rule = {"r_d": 0, "passed p_e": 0}
+    lead = 1.5 if planner == "lead" else 0.0
+    runs = request.getfixturevalue("runs")
+    by_rule = {"r_d": 0, "passed p_e" if lead == 0 else "passed p_s": 0}
     for seed in SEEDS:
-        result, agent = runs[(planner, seed)]
+        result, agent = (request.getfixturevalue("lead_runs")[seed] if lead
+                         else runs[(planner, seed)])
         a_s, rule = agent.attack_start, agent.entry_rule
         assert a_s is not None and a_s > 0 and rule in by_rule
         assert result.metrics["attack_start"] == a_s and result.metrics["entry_rule"] == rule
         by_rule[rule] += 1
-        p_e = agent.entry.position
-        np.testing.assert_allclose(
-            p_e, entry_point(paper_sim.victim.start, agent.knowledge.goal, TRAP).position)
+        entry = entry_point(paper_sim.victim.start, agent.knowledge.goal, TRAP).position
+        np.testing.assert_allclose(agent.entry.position, entry)
+        p_e = entry - lead * agent.track_dir  # p_s: p_e itself without lead
+        np.testing.assert_allclose(agent.start_point, p_e)
+        if lead:  # the victim drives at v_max on T_g until then: 25 steps of 0.06 m earlier
+            assert abs(a_s - (runs[("sampling-shortest", seed)][1].attack_start - 25)) <= 1
         est = agent.test_log["estimate"]
         gap = float(np.hypot(*(est[a_s].position - p_e)))
         progress = float((est[a_s].position - p_e) @ agent.track_dir)
@@ -464,3 +480,10 @@ def test_same_seed_same_run_other_seed_other_run(runs, paper_sim, dwa_learning, 
     assert not np.array_equal(first.trajectory.victim_pose[:n], other.trajectory.victim_pose[:n])
     assert not np.array_equal(first.trajectory.attacker_position[:n],
                               other.trajectory.attacker_position[:n])
+
+
+@pytest.mark.parametrize("planner", ["sampling-shortest", "mpc-p1", "mpc-p2", "scp-p1"])
+@pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf")])
+def test_lead_must_be_a_length_of_zero_or_more(planner, bad):
+    with pytest.raises(InputError, match=r"^--lead: must be a length >= 0"):
+        make_planner(planner, TRAP, lead=bad)
