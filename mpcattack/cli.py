@@ -139,7 +139,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
 
 def _planner_options(args: argparse.Namespace) -> dict:
     """Options the chosen planner takes from the command line (only those given)."""
-    given = {"solver": args.solver, "horizon": args.horizon,
+    given = {"solver": args.solver, "horizon": args.horizon, "lead": args.lead,
              "codegen": False if args.no_codegen else None}
     return {k: v for k, v in given.items() if v is not None}
 
@@ -187,6 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hand the planner the true D, alpha, goal and the ground-truth model "
                         "(labelled oracle)")
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
+    p.add_argument("--lead", type=_at_least(float, 0.0),
+                   help="start the attack this far before the entry point p_e along T_g "
+                        "(scenario length unit; default 0: Algorithm 2's entry point)")
     p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
     p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
     p.add_argument("--no-codegen", action="store_true",

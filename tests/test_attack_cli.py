@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from cli_checks import check_error, run_cli
 
-from mpcattack.cli import _join_coordinates, build_parser, main
+from mpcattack.cli import _join_coordinates, _planner_options, build_parser, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
@@ -140,6 +140,10 @@ BAD = {
     "oracle_sibling_missing": (
         lambda t: [*_common(_model_file(t)), "--oracle"],
         ["--oracle", "model-oracle.npz"],
+    ),
+    "lead_negative": (
+        lambda t: [*_common(_model_file(t)), "--lead", "-1"],
+        ["--lead", "must be a finite number >= 0"],
     ),
     "codegen_for_a_sampling_planner": (
         lambda t: [*_common(_model_file(t)), "--no-codegen"],
@@ -282,3 +286,12 @@ def test_attack_oracle_subprocess(model_file, tmp_path):
     assert result["planner"] == "simple (oracle)" and result["oracle"] is True
     assert traj.meta["planner"] == "simple (oracle)" and traj.meta["oracle"] is True
     assert result["model"] == str(model_file.with_name("sim-dwa-oracle.npz"))
+
+
+def test_lead_and_horizon_reach_the_planner_options():
+    """Only the options given on the command line are passed on, with their parsed values."""
+    args = build_parser().parse_args(["attack", "paper-sim", "--planner", "mpc-p1", "--learn",
+                                      "--lead", "1.5", "--horizon", "12"])
+    assert _planner_options(args) == {"lead": 1.5, "horizon": 12}
+    args = build_parser().parse_args(["attack", "paper-sim", "--planner", "mpc-p1", "--learn"])
+    assert _planner_options(args) == {}
