@@ -71,6 +71,8 @@ def main() -> None:
                    help="first control step (default: the run's attack start)")
     p.add_argument("--every", type=int, default=1, help="print every k-th sensor period")
     p.add_argument("--periods", type=int, default=100, help="sensor periods to cover")
+    p.add_argument("--scenario", default=None,
+                   help="preset or TOML file of the run (default: the name the run recorded)")
     args = p.parse_args()
     try:
         traj = Trajectory.load(args.trajectory)
@@ -79,7 +81,10 @@ def main() -> None:
     if args.every < 1 or args.periods < 1:
         raise SystemExit("--every, --periods: must be integers >= 1")
     meta = traj.meta
-    sc = load_scenario(meta["scenario"])
+    try:
+        sc = load_scenario(args.scenario or meta["scenario"])
+    except InputError as exc:
+        raise SystemExit(f"{exc} (a run of a scenario file: pass --scenario FILE)") from None
     per = max(1, int(round(sc.timing.sensor_period / sc.timing.control_period)))
     start = args.start if args.start is not None else meta.get("attack_start") or 0
     if not 0 <= start < traj.steps:

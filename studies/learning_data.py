@@ -22,6 +22,7 @@ import argparse
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mpcattack.errors import InputError
 from mpcattack.learning.dataset import build_dataset
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import Q_IN
@@ -58,8 +59,11 @@ def main() -> None:
     p.add_argument("--victim", default=None, help="dwa or apf (default: the scenario's kind)")
     p.add_argument("--bearing-step", type=float, default=15.0, help="deg per bearing band")
     args = p.parse_args()
-    sc = load_scenario(args.scenario)
-    victim = make_victim(args.victim or sc.victim.kind)
+    try:
+        sc = load_scenario(args.scenario)
+        victim = make_victim(args.victim or sc.victim.kind)
+    except InputError as exc:
+        raise SystemExit(str(exc)) from None
     try:
         traj = Trajectory.load(args.excitation)
         log = ExcitationLog.from_dict(traj.meta["excitation_log"])
