@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.errors import InputError
-from mpcattack.geometry import wrap_angle
+from mpcattack.geometry import bearing, wrap_angle
 from mpcattack.scenarios import load_scenario
 from mpcattack.world.trajectory import Trajectory
 
@@ -37,12 +37,6 @@ class Trace:
         return self.rows[:, COLUMNS.index(name)]
 
 
-def direction_off(pose: NDArray[np.float64], points: ArrayLike) -> NDArray[np.float64]:
-    """Bearing (rad, wrapped) of ``points`` (n, 2) off the heading of victims at ``pose`` (n, 3)."""
-    rel = np.asarray(points, dtype=float) - pose[:, :2]
-    return wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - pose[:, 2])
-
-
 def trace(traj: Trajectory, trap: ArrayLike, goal: ArrayLike, dt: float,
           steps: ArrayLike) -> Trace:
     """The rows at control ``steps`` of ``traj`` (each < ``traj.steps``); ``dt`` the control
@@ -52,14 +46,14 @@ def trace(traj: Trajectory, trap: ArrayLike, goal: ArrayLike, dt: float,
         raise InputError(f"steps: must lie in 0..{traj.steps - 1}")
     pose = traj.victim_pose[k]
     turn = wrap_angle(traj.victim_pose[k + 1, 2] - pose[:, 2]) / dt
-    n = len(k)
     attacker = traj.attacker_position[k]
+    xy, heading = pose[:, :2], pose[:, 2]  # geometry.bearing broadcasts over the rows
     rows = np.column_stack([
-        k, pose[:, 0], pose[:, 1], np.degrees(pose[:, 2]), turn,
-        np.degrees(direction_off(pose, np.tile(trap, (n, 1)))),
-        np.degrees(direction_off(pose, np.tile(goal, (n, 1)))),
-        np.hypot(*(attacker - pose[:, :2]).T),
-        np.degrees(direction_off(pose, attacker)),
+        k, pose[:, 0], pose[:, 1], np.degrees(heading), turn,
+        np.degrees(bearing(np.asarray(trap, dtype=float), xy, heading)),
+        np.degrees(bearing(np.asarray(goal, dtype=float), xy, heading)),
+        np.hypot(*(attacker - xy).T),
+        np.degrees(bearing(attacker, xy, heading)),
     ])
     return Trace(rows)
 

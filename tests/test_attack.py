@@ -25,6 +25,7 @@ SQRT2 = math.sqrt(2.0)
 TRAP = (5.0, 12.0)
 PLANNERS = ("simple", "sampling-shortest", "sampling-handsoff")
 SEEDS = (0, 1, 2, 3)
+LEAD = 1.5  # m, the lead of the lead runs: 25 steps of the victim at v_max = 0.6 m/s
 MAX_STEPS = 350  # each closed-loop run is cut here (about 0.5 s); the attack starts near 200
 
 
@@ -354,10 +355,9 @@ def test_shortest_never_idles_by_choice(runs, seed):
 
 @pytest.fixture(scope="module")
 def lead_runs(paper_sim, dwa_learning):
-    """sampling-shortest starting 1.5 m before p_e (``lead``), cut 60 steps after the start."""
-    lead = 1.5
+    """sampling-shortest starting LEAD before p_e, cut 60 steps after the start."""
     return {s: _run(paper_sim, dwa_learning, "sampling-shortest", s, max_steps=260,
-                    options={"lead": lead}) for s in SEEDS}
+                    options={"lead": LEAD}) for s in SEEDS}
 
 
 @pytest.mark.slow
@@ -370,7 +370,7 @@ def test_attack_starts_at_the_entry_point(request, paper_sim, planner):
     T_g, and the victim starts about lead / v_max = 2.5 s (25 steps) earlier."""
     r_d = paper_sim.attack.entry_threshold
     sigma = paper_sim.sensor.noise_sigma
-    lead = 1.5 if planner == "lead" else 0.0
+    lead = LEAD if planner == "lead" else 0.0
     runs = request.getfixturevalue("runs")
     by_rule = {"r_d": 0, "passed p_e" if lead == 0 else "passed p_s": 0}
     for seed in SEEDS:
