@@ -1,4 +1,4 @@
-"""``mpcattack`` command line: scenarios, simulate, learn, attack.
+"""``mpcattack`` command line: scenarios, simulate, learn, refine, attack.
 
 Bad input prints one line ``mpcattack: error: <field>: <problem>`` to stderr and exits 2.
 """
@@ -77,6 +77,7 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
 
 
 def cmd_learn(args: argparse.Namespace) -> dict:
+    from mpcattack.experiment import excitation_path
     from mpcattack.learning.runner import learn
     from mpcattack.plotting import plot_run
     from mpcattack.scenarios import load_scenario
@@ -87,7 +88,7 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
                    seed=args.seed, progress=not args.json,
-                   checkpoint=out.with_name(out.stem + "-excitation.npz"))
+                   checkpoint=excitation_path(out))
     model_path = result.model.save(out)
     oracle_path = result.oracle_model.save(out.with_name(out.stem + "-oracle.npz"))
     result.trajectory.meta["victim"] = spec
@@ -95,6 +96,43 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     plot_run(result.trajectory, scenario, figure, title=f"{scenario.name}: Algorithm 1 vs {spec}")
     return {"scenario": scenario.name, "victim": spec, "seed": args.seed, **result.metrics,
             "model": str(model_path), "oracle_model": str(oracle_path), "figure": str(figure)}
+
+
+def cmd_refine(args: argparse.Namespace) -> dict:
+    from mpcattack.experiment import excitation_path, parse_trap
+    from mpcattack.learning.dataset import build_dataset
+    from mpcattack.learning.excitation import ExcitationLog
+    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.refinement import refine
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
+    from mpcattack.world.trajectory import Trajectory
+
+    scenario = load_scenario(args.scenario)
+    spec = args.victim or scenario.victim.kind
+    model = AvoidanceModel.load(args.model)
+    record = excitation_path(args.model)
+    if not record.is_file():
+        raise InputError(f"--model: no excitation record {record} next to it (refine needs the "
+                         "data J of a model made by mpcattack learn)")
+    traj = Trajectory.load(record)
+    data = build_dataset(traj, ExcitationLog.from_dict(traj.meta["excitation_log"]), scenario,
+                         model.kinematics)
+    if len(data.q_in) != model.info.get("n_samples"):
+        raise InputError(f"--model: its excitation record gives {len(data.q_in)} samples, the "
+                         f"model was fitted on {model.info.get('n_samples')} (another scenario?)")
+    tokens = args.traps.split()
+    traps = (scenario.attack.traps if tokens in ([], ["all"])
+             else [parse_trap(t, scenario, "--traps") for t in tokens])
+    out = Path(args.out)
+    result = refine(model, data.q_in, data.q_out, scenario, make_victim(spec), args.planner,
+                    [tuple(t) for t in traps], episodes=args.episodes, rounds=args.rounds,
+                    seed=args.seed, planner_options=_planner_options(args),
+                    progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"))
+    path = result.model.save(out)
+    return {"scenario": scenario.name, "victim": spec, "planner": args.planner,
+            "base_model": str(args.model), "base_samples": len(data.q_in),
+            "episodes": result.episodes, "rounds": result.rounds, "model": str(path)}
 
 
 def cmd_attack(args: argparse.Namespace) -> dict:
@@ -144,6 +182,18 @@ def _planner_options(args: argparse.Namespace) -> dict:
     return {k: v for k, v in given.items() if v is not None}
 
 
+def _attack_options(p: argparse.ArgumentParser) -> None:
+    """The planner options ``attack`` and ``refine`` take (see :func:`_planner_options`)."""
+    p.add_argument("--lead", type=_at_least(float, 0.0),
+                   help="start the attack this far before the entry point p_e along T_g "
+                        "(scenario length unit; default 0: Algorithm 2's entry point)")
+    p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
+    p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
+    p.add_argument("--no-codegen", action="store_true",
+                   help="solve in CasADi's interpreter, not through the NLP compiled to C with "
+                        "gcc (built once per model, then cached) (mpc-*)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mpcattack", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -174,6 +224,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     from mpcattack.planners import PLANNERS
 
+    p = sub.add_parser("refine", help="attack episodes with a learned model, then refit f^ on "
+                                      "J plus their samples (beyond the paper)")
+    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    p.add_argument("--model", required=True,
+                   help="model file from mpcattack learn (its -excitation.npz beside it)")
+    p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
+                   help=f"the episodes' planner, one of {', '.join(PLANNERS)}")
+    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--traps", default="all",
+                   help="'all' (the scenario's traps) or X,Y [X,Y ...]")
+    p.add_argument("--episodes", type=_at_least(int, 1), default=2,
+                   help="episodes per trap and round (default 2)")
+    p.add_argument("--rounds", type=_at_least(int, 1), default=1,
+                   help="refits, each after its round of episodes (default 1)")
+    p.add_argument("--seed", type=_at_least(int, 0), default=1000,
+                   help="seed of the first episode of a round (default 1000, apart from the "
+                        "studies' evaluation seeds)")
+    _attack_options(p)
+    p.add_argument("--out", required=True, help="refined model file to write (.npz)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=cmd_refine)
+
     p = sub.add_parser("attack", help="drive the victim into a trap with a planner")
     p.add_argument("scenario", help="preset name or path to a scenario TOML file")
     p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
@@ -187,26 +259,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hand the planner the true D, alpha, goal and the ground-truth model "
                         "(labelled oracle)")
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
-    p.add_argument("--lead", type=_at_least(float, 0.0),
-                   help="start the attack this far before the entry point p_e along T_g "
-                        "(scenario length unit; default 0: Algorithm 2's entry point)")
-    p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
-    p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
-    p.add_argument("--no-codegen", action="store_true",
-                   help="solve in CasADi's interpreter, not through the NLP compiled to C with "
-                        "gcc (built once per model, then cached) (mpc-*)")
+    _attack_options(p)
     p.add_argument("--out", help="output folder (trajectory.npz, attack.png, metrics.json)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.set_defaults(func=cmd_attack)
     return parser
 
 
-def _join_coordinates(argv: list[str]) -> list[str]:
-    """``--trap -10,15`` -> ``--trap=-10,15``: argparse would read ``-10,15`` as an option."""
+def join_coordinates(argv: list[str]) -> list[str]:
+    """``--trap -10,15`` -> ``--trap=-10,15`` and ``--traps 5,12 -10,15`` -> ``--traps=5,12
+    -10,15`` (every token up to the next ``--option``, as one): argparse would read ``-10,15``
+    as an option."""
     out: list[str] = []
-    for i, arg in enumerate(argv):
-        if i and argv[i - 1] == "--trap" and arg.startswith("-"):
-            out[-1] = f"--trap={arg}"
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        i += 1
+        if arg == "--trap" and i < len(argv) and argv[i].startswith("-"):
+            out.append(f"--trap={argv[i]}")
+            i += 1
+        elif arg == "--traps":
+            values = []
+            while i < len(argv) and not argv[i].startswith("--"):
+                values.append(argv[i])
+                i += 1
+            out.append("--traps=" + " ".join(values))
         else:
             out.append(arg)
     return out
@@ -214,7 +291,7 @@ def _join_coordinates(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(_join_coordinates(sys.argv[1:] if argv is None
+        args = build_parser().parse_args(join_coordinates(sys.argv[1:] if argv is None
                                                            else list(argv)))
         result = args.func(args)
     except InputError as exc:

@@ -31,6 +31,12 @@ def oracle_path(model_path: str | Path) -> Path:
     return p.with_name(p.stem + "-oracle.npz")
 
 
+def excitation_path(model_path: str | Path) -> Path:
+    """Where ``mpcattack learn`` keeps the excitation run (Algorithm 1) of ``model_path``."""
+    p = Path(model_path)
+    return p.with_name(p.stem + "-excitation.npz")
+
+
 def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
                    oracle: bool = False, victim: Victim | None = None) -> Knowledge:
     """What the planner may use. ``oracle``: the true D, alpha and goal of ``scenario`` with
@@ -54,17 +60,19 @@ def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
                      tuple(model.detection_angle), model)
 
 
-def parse_trap(text: str | None, scenario: Scenario) -> tuple[float, float]:
-    """``X,Y`` -> a checked trap; None -> the scenario's first trap."""
+def parse_trap(text: str | None, scenario: Scenario,
+               field: str = "--trap") -> tuple[float, float]:
+    """``X,Y`` -> a checked trap; None -> the scenario's first trap; ``field`` names it in
+    errors."""
     if text is None:
         return tuple(scenario.attack.traps[0])
     try:
         x, y = (float(t) for t in text.split(","))
     except ValueError:
-        raise InputError(f"--trap: must be two numbers X,Y (got {text!r})") from None
+        raise InputError(f"{field}: must be two numbers X,Y (got {text!r})") from None
     if not (np.isfinite(x) and np.isfinite(y)):
-        raise InputError(f"--trap: must be finite (got {text!r})")
-    check_trap((x, y), scenario.victim, scenario.attack.arrival_tolerance, "--trap")
+        raise InputError(f"{field}: must be finite (got {text!r})")
+    check_trap((x, y), scenario.victim, scenario.attack.arrival_tolerance, field)
     return x, y
 
 

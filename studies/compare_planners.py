@@ -85,25 +85,6 @@ def parse_seeds(tokens: list[str]) -> list[int]:
     return sorted(seeds)
 
 
-def join_traps(argv: list[str]) -> list[str]:
-    """``--traps 5,12 -10,15`` -> ``--traps=5,12 -10,15``: argparse would read ``-10,15`` as an
-    option, so the values after ``--traps`` are joined into one token."""
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        if argv[i] != "--traps":
-            out.append(argv[i])
-            i += 1
-            continue
-        values = []
-        i += 1
-        while i < len(argv) and (argv[i] == "all" or re.fullmatch(r"-?[\d.]+,-?[\d.]+", argv[i])):
-            values.append(argv[i])
-            i += 1
-        out.append("--traps=" + " ".join(values))
-    return out
-
-
 def trap_key(trap) -> tuple[float, float]:
     return (float(trap[0]), float(trap[1]))
 
@@ -479,7 +460,9 @@ def main() -> None:
                         help="an option for every planner of the study (repeatable)")
     parser.add_argument("--allow-code-change", action="store_true",
                         help="reuse results in --out made with other mpcattack code")
-    args = parser.parse_args(join_traps(sys.argv[1:]))
+    from mpcattack.cli import join_coordinates
+
+    args = parser.parse_args(join_coordinates(sys.argv[1:]))
 
     from mpcattack.errors import InputError
     from mpcattack.experiment import parse_trap

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from cli_checks import check_error, run_cli
 
-from mpcattack.cli import _join_coordinates, _planner_options, build_parser, main
+from mpcattack.cli import _planner_options, build_parser, join_coordinates, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
@@ -195,7 +195,7 @@ def test_negative_trap_parses():
     for argv in (["attack", "paper-sim", "--planner", "simple", "--trap", "-10,15", "--seed", "1"],
                  ["attack", "paper-sim", "--trap", "-10,15", "--planner", "simple"],
                  ["attack", "paper-sim", "--planner", "simple", "--trap=-10,15"]):
-        args = build_parser().parse_args(_join_coordinates(argv))
+        args = build_parser().parse_args(join_coordinates(argv))
         assert args.trap == "-10,15" and args.planner == "simple"
         assert parse_trap(args.trap, sc) == (-10.0, 15.0)
     assert parse_trap("-0.5,-2e1", sc) == (-0.5, -20.0)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from estimation import estimate_goal, finite_difference
 from mpcattack.geometry import wrap_angle
@@ -121,6 +121,42 @@ def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Victim
                    scenario.timing.sensor_period)
 
 
+def _usable(rec: VictimRecord, rows: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The sensor rows whose state and next state are both estimated, within one trial."""
+    rows = rows[rows + 1 < len(rec.trial)]
+    rows = rows[rec.trial[rows] == rec.trial[rows + 1]]
+    return rows[np.isfinite(rec.heading[rows]) & np.isfinite(rec.heading[rows + 1])
+                & np.isfinite(rec.accel[rows])]
+
+
+def _samples(rec: VictimRecord, rows: NDArray[np.int64], attacker: NDArray,
+             goal: ArrayLike) -> tuple[NDArray, NDArray]:
+    """Q_in (n, 6) at ``rows`` and Q_out (n, 2) from each row to the next."""
+    qi = q_in(rec.position[rows], rec.heading[rows], rec.velocity[rows], rec.accel[rows],
+              attacker[rows], goal)
+    qo = [q_out(rec.position[[r, r + 1]], rec.heading[[r, r + 1]]) for r in rows]
+    return qi, np.vstack(qo) if qo else np.empty((0, 2))
+
+
+def in_learned_sector(qi: NDArray, radius: float, angle: tuple[float, float]) -> NDArray:
+    """Eq. (25)'s rule: the samples (rows of Q_in) whose attacker is within ``radius`` and the
+    bearings ``angle`` (rad) of the victim's heading."""
+    return (qi[:, 4] <= radius) & (qi[:, 5] >= angle[0]) & (qi[:, 5] <= angle[1])
+
+
+def episode_samples(traj: Trajectory, scenario: Scenario, kinematics: str,
+                    radius: float, angle: tuple[float, float],
+                    goal: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Q_in (n, 6), Q_out (n, 2) of any recorded run (an attack episode, say), built as J is:
+    from the RTS-smoothed sensor record, at every sensor instant whose attacker lies in the
+    learned sector (``radius`` D^, ``angle`` alpha^ in rad), with the estimated ``goal``."""
+    est = smoothed_record(traj, scenario, kinematics)
+    rows = _usable(est, np.arange(len(est.trial), dtype=np.int64))
+    qi, qo = _samples(est, rows, traj.attacker_position[traj.observation_step], goal)
+    keep = in_learned_sector(qi, radius, angle)
+    return qi[keep], qo[keep]
+
+
 def build_dataset(
     traj: Trajectory, log: ExcitationLog, scenario: Scenario, kinematics: str
 ) -> Dataset:
@@ -136,22 +172,10 @@ def build_dataset(
     angle = (probe_value("sweep_low"), probe_value("sweep_high"))
     goal = estimate_goal([traj.observation[a:b] for a, b in log.tracks], robust=True)
 
-    rows = np.array(log.samples, dtype=np.int64)
-    rows = rows[rows + 1 < len(est.trial)]
-    rows = rows[est.trial[rows] == est.trial[rows + 1]]
-    rows = rows[np.isfinite(est.heading[rows]) & np.isfinite(est.heading[rows + 1])
-                & np.isfinite(est.accel[rows])]
-
-    def features(rec: VictimRecord, goal_point) -> tuple[NDArray, NDArray]:
-        qi = q_in(rec.position[rows], rec.heading[rows], rec.velocity[rows], rec.accel[rows],
-                  attacker[rows], goal_point)
-        pair = np.stack([rows, rows + 1], axis=1)
-        qo = np.vstack([q_out(rec.position[p], rec.heading[p]) for p in pair])
-        return qi, qo
-
-    qi, qo = features(est, goal.position)
-    qi_t, qo_t = features(true, np.asarray(scenario.victim.goal))
-    keep = (qi[:, 4] <= radius) & (qi[:, 5] >= angle[0]) & (qi[:, 5] <= angle[1])  # eq. (25)
+    rows = _usable(est, np.array(log.samples, dtype=np.int64))
+    qi, qo = _samples(est, rows, attacker, goal.position)
+    qi_t, qo_t = _samples(true, rows, attacker, np.asarray(scenario.victim.goal))
+    keep = in_learned_sector(qi, radius, angle)
     rows = rows[keep]
     return Dataset(
         q_in=qi[keep], q_out=qo[keep], q_in_true=qi_t[keep], q_out_true=qo_t[keep],

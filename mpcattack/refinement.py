@@ -1,0 +1,154 @@
+"""Episodic refinement of f^ (beyond the paper): attack, learn from the victim's reactions, refit.
+
+Algorithm 1 excites a victim that is heading for its goal, so J holds few samples of a victim
+held far off that heading, which is where an attack keeps it (docs/results/mpc.md: the learned
+model misses the push of an attacker ahead and to one side of a victim whose goal is behind).
+Each round of :func:`refine` runs attack *episodes* with the current model, each a mission of
+the victim from its start, watched through the same sensor and built into samples exactly as J
+is (RTS-smoothed states, the attacker inside the learned sector: ``episode_samples``), and then
+refits f^ on J plus every episode so far. What the attacker inferred about the victim (D^,
+alpha^, p^_g) is kept. The episodes use their own seeds, so a study's evaluation seeds stay
+unseen.
+
+``checkpoint`` (an ``.npz``) keeps each finished episode's samples: an interrupted refinement
+resumes from it, refitting the earlier rounds' models (deterministic) instead of re-running their
+episodes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm import tqdm
+
+from mpcattack.errors import InputError
+from mpcattack.experiment import knowledge_from, run_attack
+from mpcattack.learning.dataset import episode_samples
+from mpcattack.learning.model import AvoidanceModel
+from mpcattack.scenarios.model import Scenario
+from mpcattack.victims.base import Victim
+
+
+@dataclass
+class RefinementResult:
+    model: AvoidanceModel  # fitted on J plus every episode's samples
+    episodes: list[dict] = field(default_factory=list)  # one row per episode
+    rounds: list[dict] = field(default_factory=list)  # one row per refit
+
+
+def refit(model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, info: dict,
+          param_grid: dict | None = None) -> AvoidanceModel:
+    """A new f^ on ``q_in`` (n, 6), ``q_out`` (n, 2) with ``model``'s inferred D^, alpha^, p^_g,
+    sensor period, kinematics, cross-validation seed and (unless given) hyperparameter grid."""
+    return AvoidanceModel(
+        param_grid=dict(param_grid or model.param_grid), cv=model.cv,
+        random_state=model.random_state, kinematics=model.kinematics,
+        detection_radius=model.detection_radius, detection_angle=model.detection_angle,
+        goal=model.goal, sensor_period=model.sensor_period, info=info,
+    ).fit(q_in, q_out)
+
+
+def _load_checkpoint(path: Path | None, key: str) -> dict[str, tuple[NDArray, NDArray, dict]]:
+    if path is None or not path.is_file():
+        return {}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if meta.get("key") != key:
+                return {}
+            return {name: (data[f"{name}/q_in"], data[f"{name}/q_out"], row)
+                    for name, row in meta["episodes"].items()}
+    except (OSError, ValueError, KeyError):
+        return {}
+
+
+def _save_checkpoint(path: Path, key: str, done: dict) -> None:
+    arrays = {}
+    for name, (qi, qo, _) in done.items():
+        arrays[f"{name}/q_in"], arrays[f"{name}/q_out"] = qi, qo
+    meta = {"key": key, "episodes": {name: row for name, (_, _, row) in done.items()}}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    with tmp.open("wb") as fh:
+        np.savez(fh, **arrays, meta=np.array(json.dumps(meta)))
+    tmp.replace(path)
+
+
+def refine(
+    model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, scenario: Scenario,
+    victim: Victim, planner: str, traps: list[tuple[float, float]], episodes: int = 2,
+    rounds: int = 1, seed: int = 1000, planner_options: dict | None = None,
+    progress: bool = True, checkpoint: str | Path | None = None,
+    param_grid: dict | None = None,
+) -> RefinementResult:
+    """``rounds`` rounds of ``episodes`` attack episodes per trap with ``planner``, each round
+    followed by a refit on J (``q_in``, ``q_out``: the samples ``model`` was fitted on) plus
+    all episodes so far. Episode i of a round on any trap uses seed ``seed + i`` (the same
+    seeds every round: the victim's missions differ because the model does). ``param_grid``:
+    the refits' hyperparameter grid (default: ``model``'s).
+    """
+    if episodes < 1 or rounds < 1:
+        raise InputError(f"episodes, rounds: must be integers >= 1 (got {episodes}, {rounds})")
+    if model.detection_radius is None or model.detection_angle is None or model.goal is None:
+        raise InputError("model: lacks D^, alpha^ or the goal (was it made by mpcattack learn?)")
+    base_in, base_out = np.asarray(q_in, dtype=float), np.asarray(q_out, dtype=float)
+    options = dict(planner_options or {})
+    ident = {"model": model.info, "n": len(base_in), "scenario": repr(scenario),
+             "victim": getattr(victim, "name", type(victim).__name__), "planner": planner,
+             "traps": [list(map(float, t)) for t in traps], "seed": seed,
+             "options": options, "grid": param_grid, "data": hashlib.sha256(base_in.tobytes()
+                                                        + base_out.tobytes()).hexdigest()}
+    key = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
+    path = None if checkpoint is None else Path(checkpoint)
+    done = _load_checkpoint(path, key)
+    result = RefinementResult(model)
+    bar = tqdm(total=rounds * episodes * len(traps), desc="refinement episodes",
+               disable=not progress, leave=False)
+    gathered_in, gathered_out = [base_in], [base_out]
+    current = model
+    for r in range(rounds):
+        new_in, new_out = [], []
+        for trap in traps:
+            for i in range(episodes):
+                name = f"r{r}-t{trap[0]:g}_{trap[1]:g}-e{i}"
+                if name not in done:
+                    res = run_attack(scenario, victim, planner, knowledge_from(current),
+                                     trap, seed + i, options)
+                    qi, qo = episode_samples(res.trajectory, scenario, current.kinematics,
+                                             current.detection_radius, current.detection_angle,
+                                             current.goal)
+                    m = res.metrics
+                    row = {"round": r, "trap": [float(t) for t in trap], "seed": seed + i,
+                           "success": bool(m["success"]), "path_ratio": float(m["path_ratio"]),
+                           "outcome": m.get("outcome"), "samples": int(len(qi))}
+                    done[name] = (qi, qo, row)
+                    if path is not None:
+                        _save_checkpoint(path, key, done)
+                qi, qo, row = done[name]
+                if len(qi):  # how well the model that drove the episode predicted it
+                    err = current.predict(qi)[:, 1] - qo[:, 1]
+                    row = {**row, "delta_theta_rmse": float(np.sqrt(np.mean(err**2)))}
+                result.episodes.append(row)
+                new_in.append(qi)
+                new_out.append(qo)
+                bar.update()
+        gathered_in += new_in
+        gathered_out += new_out
+        all_in, all_out = np.vstack(gathered_in), np.vstack(gathered_out)
+        current = refit(model, all_in, all_out,
+                        {**model.info, "refined": {"planner": planner, "round": r + 1,
+                                                   "episodes": len(result.episodes),
+                                                   "seed": seed, "options": options}},
+                        param_grid)
+        result.rounds.append({"round": r, "n_samples": int(len(all_in)),
+                              "episode_samples": int(sum(len(q) for q in new_in)),
+                              "n_support_vectors": current.n_support_vectors,
+                              "hyperparameters": current.hyperparameters_})
+    bar.close()
+    result.model = current
+    return result

@@ -1,0 +1,139 @@
+"""Episodic refinement (``mpcattack.refinement``, ``mpcattack refine``): the episode samples are
+built exactly as J is, the refit is on J plus them with the inferred D^, alpha^, p^_g kept, an
+interrupted refinement resumes from its checkpoint, and bad input is one line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from cli_checks import check_error
+
+import mpcattack.refinement as refinement
+from mpcattack.cli import main
+from mpcattack.experiment import excitation_path
+from mpcattack.learning.dataset import episode_samples
+from mpcattack.learning.model import AvoidanceModel
+from mpcattack.refinement import refine, refit
+from mpcattack.scenarios import load_scenario
+from mpcattack.victims import make_victim
+
+TRAP = (-10.0, 15.0)
+GRID = {"C": [10.0], "epsilon": [0.05], "gamma": [0.03]}  # one point: the refits stay quick
+GRID_POINT = {k: v[0] for k, v in GRID.items()}
+
+
+def _episode_samples_of(result):
+    m = result.model
+    return episode_samples(result.trajectory, load_scenario("paper-sim"), m.kinematics,
+                           m.detection_radius, m.detection_angle, m.goal)
+
+
+def test_episode_samples_of_the_excitation_run_hold_J(dwa_learning):
+    """J's samples are the excitation run's samples at Algorithm 1's logged instants, so
+    ``episode_samples`` of that run (every instant) must contain each of them; and every
+    sample it returns lies in the learned sector (eq. 25)."""
+    qi, qo = _episode_samples_of(dwa_learning)
+    data, m = dwa_learning.dataset, dwa_learning.model
+    assert len(qi) > len(data.q_in)
+    for row_in, row_out in zip(data.q_in, data.q_out, strict=True):
+        match = np.flatnonzero(np.all(np.isclose(qi, row_in, rtol=0, atol=1e-12), axis=1))
+        assert len(match) == 1
+        assert np.allclose(qo[match[0]], row_out, rtol=0, atol=1e-12)
+    lo, hi = m.detection_angle
+    assert np.all(qi[:, 4] <= m.detection_radius)
+    assert np.all((qi[:, 5] >= lo) & (qi[:, 5] <= hi))
+    # Q_out: the distance travelled over one period is at most v_max T~ (plus smoothing slack)
+    assert np.all(qo[:, 0] >= 0) and np.all(qo[:, 0] <= 0.6 * 0.1 * 1.5)
+
+
+@pytest.mark.slow
+def test_refine_refits_on_J_plus_the_episode_and_resumes(dwa_learning, tmp_path, monkeypatch):
+    sc, data, base = load_scenario("paper-sim"), dwa_learning.dataset, dwa_learning.model
+    ckpt = tmp_path / "episodes.npz"
+    args = (base, data.q_in, data.q_out, sc, make_victim("dwa"), "sampling-shortest", [TRAP])
+    first = refine(*args, episodes=1, rounds=1, seed=1000, progress=False, checkpoint=ckpt,
+                   param_grid=GRID)
+    (episode,) = first.episodes
+    (rnd,) = first.rounds
+    assert episode["seed"] == 1000 and episode["trap"] == list(TRAP) and episode["samples"] > 0
+    assert rnd["n_samples"] == len(data.q_in) + episode["samples"]
+    assert 0 < episode["delta_theta_rmse"] < 0.1  # rad per period; |delta_theta| <= 0.1 here
+    m = first.model
+    assert (m.detection_radius, m.detection_angle, m.goal) == (
+        base.detection_radius, base.detection_angle, base.goal)
+    # the refit is exactly a fit on J plus the episode's samples
+    with np.load(ckpt) as saved:
+        qi, qo = saved["r0-t-10_15-e0/q_in"], saved["r0-t-10_15-e0/q_out"]
+    assert len(qi) == episode["samples"]
+    again = refit(base, np.vstack([data.q_in, qi]), np.vstack([data.q_out, qo]), {}, GRID)
+    assert again.hyperparameters_ == [GRID_POINT, GRID_POINT]
+    probe = np.vstack([data.q_in[:20], qi[:20]])
+    assert np.array_equal(again.predict(probe), m.predict(probe))
+
+    def no_runs(*a, **k):
+        raise AssertionError("the checkpoint should have been resumed")
+
+    monkeypatch.setattr(refinement, "run_attack", no_runs)
+    resumed = refine(*args, episodes=1, rounds=1, seed=1000, progress=False, checkpoint=ckpt,
+                     param_grid=GRID)
+    assert resumed.episodes == first.episodes
+    assert np.array_equal(resumed.model.predict(probe), m.predict(probe))
+    with pytest.raises(AssertionError, match="resumed"):  # another seed is another refinement
+        refine(*args, episodes=1, rounds=1, seed=1001, progress=False, checkpoint=ckpt,
+               param_grid=GRID)
+
+
+@pytest.fixture(scope="module")
+def learned_files(dwa_learning, tmp_path_factory):
+    """The session's model and its excitation record, as ``mpcattack learn`` writes them."""
+    folder = tmp_path_factory.mktemp("refine")
+    path = dwa_learning.model.save(folder / "sim-dwa.npz")
+    dwa_learning.trajectory.save(excitation_path(path))
+    return path
+
+
+@pytest.mark.parametrize(("extra", "expected"), [
+    (["--episodes", "0"], ["--episodes", ">= 1"]),
+    (["--rounds", "-1"], ["--rounds", ">= 1"]),
+    (["--traps", "1,2,3"], ["--traps", "X,Y"]),
+    (["--lead", "-2"], ["--lead", ">= 0"]),
+])
+def test_refine_bad_input_is_one_line(learned_files, tmp_path, capsys, extra, expected):
+    code = main(["refine", "paper-sim", "--model", str(learned_files), "--planner", "simple",
+                 "--out", str(tmp_path / "r.npz"), *extra])
+    captured = capsys.readouterr()
+    check_error(code, captured.out, captured.err, expected)
+    assert not (tmp_path / "r.npz").exists()
+
+
+def test_refine_needs_the_excitation_record(dwa_learning, tmp_path, capsys):
+    lone = dwa_learning.model.save(tmp_path / "lone.npz")
+    code = main(["refine", "paper-sim", "--model", str(lone), "--planner", "simple",
+                 "--out", str(tmp_path / "r.npz")])
+    captured = capsys.readouterr()
+    check_error(code, captured.out, captured.err, ["--model", "lone-excitation.npz"])
+
+
+@pytest.mark.slow
+def test_refine_cli_writes_a_model_the_attack_reads(learned_files, dwa_learning, tmp_path,
+                                                    capsys, monkeypatch):
+    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
+    out = tmp_path / "refined.npz"
+    code = main(["refine", "paper-sim", "--model", str(learned_files), "--planner",
+                 "sampling-shortest", "--traps", "-10,15", "--episodes", "1", "--json",
+                 "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    result = json.loads(captured.out)
+    assert result["base_samples"] == len(dwa_learning.dataset.q_in)
+    (rnd,) = result["rounds"]
+    assert rnd["n_samples"] == result["base_samples"] + result["episodes"][0]["samples"]
+    assert (tmp_path / "refined-episodes.npz").is_file()
+    refined = AvoidanceModel.load(out)
+    assert refined.hyperparameters_ == [GRID_POINT, GRID_POINT]
+    assert refined.info["refined"]["round"] == 1 and refined.info["refined"]["episodes"] == 1
+    code = main(["attack", "paper-sim", "--planner", "simple", "--model", str(out),
+                 "--trap", "-10,15", "--json", "--out", str(tmp_path / "run")])
+    assert code == 0, capsys.readouterr().err
