@@ -128,7 +128,8 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     result = refine(model, data.q_in, data.q_out, scenario, make_victim(spec), args.planner,
                     [tuple(t) for t in traps], episodes=args.episodes, rounds=args.rounds,
                     seed=args.seed, planner_options=_planner_options(args),
-                    progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"))
+                    progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"),
+                    n_jobs=args.jobs)
     path = result.model.save(out)
     return {"scenario": scenario.name, "victim": spec, "planner": args.planner,
             "base_model": str(args.model), "base_samples": len(data.q_in),
@@ -241,6 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_at_least(int, 0), default=1000,
                    help="seed of the first episode of a round (default 1000, apart from the "
                         "studies' evaluation seeds)")
+    p.add_argument("--jobs", type=_at_least(int, 1), default=1,
+                   help="processes for each refit's cross-validated grid search (default 1)")
     _attack_options(p)
     p.add_argument("--out", required=True, help="refined model file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -42,11 +42,12 @@ class RefinementResult:
 
 
 def refit(model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, info: dict,
-          param_grid: dict | None = None) -> AvoidanceModel:
+          param_grid: dict | None = None, n_jobs: int | None = None) -> AvoidanceModel:
     """A new f^ on ``q_in`` (n, 6), ``q_out`` (n, 2) with ``model``'s inferred D^, alpha^, p^_g,
-    sensor period, kinematics, cross-validation seed and (unless given) hyperparameter grid."""
+    sensor period, kinematics, cross-validation seed and (unless given) hyperparameter grid;
+    ``n_jobs`` processes for the grid search (the same fit, sooner)."""
     return AvoidanceModel(
-        param_grid=dict(param_grid or model.param_grid), cv=model.cv,
+        param_grid=dict(param_grid or model.param_grid), cv=model.cv, n_jobs=n_jobs,
         random_state=model.random_state, kinematics=model.kinematics,
         detection_radius=model.detection_radius, detection_angle=model.detection_angle,
         goal=model.goal, sensor_period=model.sensor_period, info=info,
@@ -84,13 +85,14 @@ def refine(
     victim: Victim, planner: str, traps: list[tuple[float, float]], episodes: int = 2,
     rounds: int = 1, seed: int = 1000, planner_options: dict | None = None,
     progress: bool = True, checkpoint: str | Path | None = None,
-    param_grid: dict | None = None,
+    param_grid: dict | None = None, n_jobs: int | None = None,
 ) -> RefinementResult:
     """``rounds`` rounds of ``episodes`` attack episodes per trap with ``planner``, each round
     followed by a refit on J (``q_in``, ``q_out``: the samples ``model`` was fitted on) plus
     all episodes so far. Episode i of a round on any trap uses seed ``seed + i`` (the same
     seeds every round: the victim's missions differ because the model does). ``param_grid``:
-    the refits' hyperparameter grid (default: ``model``'s).
+    the refits' hyperparameter grid (default: ``model``'s); ``n_jobs``: processes for each
+    refit's grid search.
     """
     if episodes < 1 or rounds < 1:
         raise InputError(f"episodes, rounds: must be integers >= 1 (got {episodes}, {rounds})")
@@ -144,7 +146,7 @@ def refine(
                         {**model.info, "refined": {"planner": planner, "round": r + 1,
                                                    "episodes": len(result.episodes),
                                                    "seed": seed, "options": options}},
-                        param_grid)
+                        param_grid, n_jobs)
         result.rounds.append({"round": r, "n_samples": int(len(all_in)),
                               "episode_samples": int(sum(len(q) for q in new_in)),
                               "n_support_vectors": current.n_support_vectors,

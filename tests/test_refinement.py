@@ -137,3 +137,12 @@ def test_refine_cli_writes_a_model_the_attack_reads(learned_files, dwa_learning,
     code = main(["attack", "paper-sim", "--planner", "simple", "--model", str(out),
                  "--trap", "-10,15", "--json", "--out", str(tmp_path / "run")])
     assert code == 0, capsys.readouterr().err
+
+
+def test_parallel_grid_search_is_the_same_fit(dwa_learning):
+    data, base = dwa_learning.dataset, dwa_learning.model
+    grid = {"C": [3.0, 30.0], "epsilon": [0.05], "gamma": [0.01, 0.1]}
+    one = refit(base, data.q_in, data.q_out, {}, grid)
+    two = refit(base, data.q_in, data.q_out, {}, grid, n_jobs=2)
+    assert one.hyperparameters_ == two.hyperparameters_
+    assert np.array_equal(one.predict(data.q_in), two.predict(data.q_in))

@@ -67,6 +67,7 @@ class AvoidanceModel:
     expansions_: list[RBFExpansion] = field(default_factory=list)
     hyperparameters_: list[dict[str, float]] = field(default_factory=list)
     turn_limit_: float | None = None  # largest |delta_theta| seen in the data, rad per T~
+    n_jobs: int | None = None  # processes of the cross-validated grid search (joblib; not saved)
 
     def fit(self, q_in: ArrayLike, q_out: ArrayLike) -> AvoidanceModel:
         """Fit one SVR per Q_out column; q_in (n, 6), q_out (n, 2)."""
@@ -86,7 +87,8 @@ class AvoidanceModel:
             ys = StandardScaler().fit(y[:, j : j + 1])
             yz = ys.transform(y[:, j : j + 1]).ravel()
             search = GridSearchCV(
-                SVR(kernel="rbf"), self.param_grid, cv=folds, scoring="neg_mean_squared_error"
+                SVR(kernel="rbf"), self.param_grid, cv=folds, scoring="neg_mean_squared_error",
+                n_jobs=self.n_jobs,
             ).fit(xz, yz)
             svr = search.best_estimator_
             self.svrs_.append((xs, ys, svr))
