@@ -41,7 +41,16 @@ def _print(result: dict, as_json: bool) -> None:
     else:
         width = max(len(k) for k in result)
         for key, value in result.items():
-            print(f"{key:<{width}}  {value}")
+            if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+                print(key)  # a list of records (refine's episodes, rounds): one line each
+                for row in value:
+                    print("  " + ", ".join(f"{k} {_short(v)}" for k, v in row.items()))
+            else:
+                print(f"{key:<{width}}  {value}")
+
+
+def _short(value):
+    return f"{value:.4g}" if isinstance(value, float) else value
 
 
 def cmd_scenarios(args: argparse.Namespace) -> dict:

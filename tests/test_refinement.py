@@ -146,3 +146,12 @@ def test_parallel_grid_search_is_the_same_fit(dwa_learning):
     two = refit(base, data.q_in, data.q_out, {}, grid, n_jobs=2)
     assert one.hyperparameters_ == two.hyperparameters_
     assert np.array_equal(one.predict(data.q_in), two.predict(data.q_in))
+
+
+def test_plain_output_prints_records_one_per_line(capsys):
+    from mpcattack.cli import _print
+
+    _print({"planner": "mpc-p1", "episodes": [{"round": 0, "path_ratio": 1.331381},
+                                              {"round": 1, "path_ratio": 2.0}]}, False)
+    assert capsys.readouterr().out == ("planner   mpc-p1\nepisodes\n  round 0, path_ratio 1.331\n"
+                                       "  round 1, path_ratio 2\n")
