@@ -100,11 +100,11 @@ def refine(
         raise InputError("model: lacks D^, alpha^ or the goal (was it made by mpcattack learn?)")
     base_in, base_out = np.asarray(q_in, dtype=float), np.asarray(q_out, dtype=float)
     options = dict(planner_options or {})
-    ident = {"model": model.info, "n": len(base_in), "scenario": repr(scenario),
+    data = hashlib.sha256(base_in.tobytes() + base_out.tobytes()).hexdigest()
+    ident = {"model": model.info, "data": data, "scenario": repr(scenario),
              "victim": getattr(victim, "name", type(victim).__name__), "planner": planner,
              "traps": [list(map(float, t)) for t in traps], "seed": seed,
-             "options": options, "grid": param_grid, "data": hashlib.sha256(base_in.tobytes()
-                                                        + base_out.tobytes()).hexdigest()}
+             "options": options, "grid": param_grid}
     key = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
     path = None if checkpoint is None else Path(checkpoint)
     done = _load_checkpoint(path, key)
