@@ -86,7 +86,7 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
 
 
 def cmd_learn(args: argparse.Namespace) -> dict:
-    from mpcattack.experiment import excitation_path
+    from mpcattack.experiment import excitation_path, oracle_path
     from mpcattack.learning.runner import learn
     from mpcattack.plotting import plot_run
     from mpcattack.scenarios import load_scenario
@@ -99,16 +99,16 @@ def cmd_learn(args: argparse.Namespace) -> dict:
                    seed=args.seed, progress=not args.json,
                    checkpoint=excitation_path(out))
     model_path = result.model.save(out)
-    oracle_path = result.oracle_model.save(out.with_name(out.stem + "-oracle.npz"))
+    oracle_file = result.oracle_model.save(oracle_path(out))
     result.trajectory.meta["victim"] = spec
     figure = out.with_name(out.stem + "-excitation.png")
     plot_run(result.trajectory, scenario, figure, title=f"{scenario.name}: Algorithm 1 vs {spec}")
     return {"scenario": scenario.name, "victim": spec, "seed": args.seed, **result.metrics,
-            "model": str(model_path), "oracle_model": str(oracle_path), "figure": str(figure)}
+            "model": str(model_path), "oracle_model": str(oracle_file), "figure": str(figure)}
 
 
 def cmd_refine(args: argparse.Namespace) -> dict:
-    from mpcattack.experiment import excitation_path, parse_trap
+    from mpcattack.experiment import excitation_path, parse_traps
     from mpcattack.learning.dataset import build_dataset
     from mpcattack.learning.excitation import ExcitationLog
     from mpcattack.learning.model import AvoidanceModel
@@ -130,12 +130,10 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     if len(data.q_in) != model.info.get("n_samples"):
         raise InputError(f"--model: its excitation record gives {len(data.q_in)} samples, the "
                          f"model was fitted on {model.info.get('n_samples')} (another scenario?)")
-    tokens = args.traps.split()
-    traps = (scenario.attack.traps if tokens in ([], ["all"])
-             else [parse_trap(t, scenario, "--traps") for t in tokens])
+    traps = parse_traps(args.traps, scenario)
     out = Path(args.out)
     result = refine(model, data.q_in, data.q_out, scenario, make_victim(spec), args.planner,
-                    [tuple(t) for t in traps], episodes=args.episodes, rounds=args.rounds,
+                    traps, episodes=args.episodes, rounds=args.rounds,
                     seed=args.seed, planner_options=_planner_options(args),
                     progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"),
                     n_jobs=args.jobs)

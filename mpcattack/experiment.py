@@ -76,6 +76,15 @@ def parse_trap(text: str | None, scenario: Scenario,
     return x, y
 
 
+def parse_traps(text: str, scenario: Scenario,
+                field: str = "--traps") -> list[tuple[float, float]]:
+    """``"all"`` (or nothing) -> the scenario's traps; ``"X,Y [X,Y ...]"`` -> those, checked."""
+    tokens = text.split()
+    if tokens in ([], ["all"]):
+        return [(float(x), float(y)) for x, y in scenario.attack.traps]
+    return [parse_trap(t, scenario, field) for t in tokens]
+
+
 def run_attack(
     scenario: Scenario, victim: Victim, planner: str, knowledge: Knowledge, trap: ArrayLike,
     seed: int = 0, planner_options: dict | None = None, max_steps: int | None = None,

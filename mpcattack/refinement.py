@@ -114,7 +114,7 @@ def refine(
     gathered_in, gathered_out = [base_in], [base_out]
     current = model
     for r in range(rounds):
-        new_in, new_out = [], []
+        added = 0
         for trap in traps:
             for i in range(episodes):
                 name = f"r{r}-t{trap[0]:g}_{trap[1]:g}-e{i}"
@@ -136,11 +136,10 @@ def refine(
                     err = current.predict(qi)[:, 1] - qo[:, 1]
                     row = {**row, "delta_theta_rmse": float(np.sqrt(np.mean(err**2)))}
                 result.episodes.append(row)
-                new_in.append(qi)
-                new_out.append(qo)
+                gathered_in.append(qi)
+                gathered_out.append(qo)
+                added += len(qi)
                 bar.update()
-        gathered_in += new_in
-        gathered_out += new_out
         all_in, all_out = np.vstack(gathered_in), np.vstack(gathered_out)
         current = refit(model, all_in, all_out,
                         {**model.info, "refined": {"planner": planner, "round": r + 1,
@@ -148,7 +147,7 @@ def refine(
                                                    "seed": seed, "options": options}},
                         param_grid, n_jobs)
         result.rounds.append({"round": r, "n_samples": int(len(all_in)),
-                              "episode_samples": int(sum(len(q) for q in new_in)),
+                              "episode_samples": added,
                               "n_support_vectors": current.n_support_vectors,
                               "hyperparameters": current.hyperparameters_})
     bar.close()

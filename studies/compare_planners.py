@@ -465,7 +465,7 @@ def main() -> None:
     args = parser.parse_args(join_coordinates(sys.argv[1:]))
 
     from mpcattack.errors import InputError
-    from mpcattack.experiment import parse_trap
+    from mpcattack.experiment import parse_traps
     from mpcattack.planners import PLANNERS, make_planner
     from mpcattack.scenarios import load_scenario
 
@@ -482,10 +482,8 @@ def main() -> None:
             make_planner(planner, (0.0, 0.0), **args.planner_options)
         except InputError as exc:
             raise SystemExit(f"--planner-option {str(exc).lstrip('-')}") from None
-    tokens = args.traps.split()
     try:
-        traps = ([trap_key(t) for t in scenario.attack.traps] if tokens in ([], ["all"])
-                 else [trap_key(parse_trap(t, scenario)) for t in tokens])
+        traps = [trap_key(t) for t in parse_traps(args.traps, scenario)]
     except InputError as exc:
         raise SystemExit(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
