@@ -13,6 +13,7 @@ from sklearn.compose import TransformedTargetRegressor
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
+from threadpoolctl import threadpool_limits
 
 from mpcattack.errors import InputError
 from mpcattack.learning.dataset import _rate
@@ -26,7 +27,7 @@ from mpcattack.learning.features import (
     q_in,
     q_out,
 )
-from mpcattack.learning.model import FORMAT_VERSION, AvoidanceModel
+from mpcattack.learning.model import FORMAT_VERSION, AvoidanceModel, RBFExpansion
 from mpcattack.metrics import learning_metrics, mean_directional_accuracy
 
 T = 0.1  # sensor period of the synthetic victim, s
@@ -395,6 +396,23 @@ def test_compress_approaches_full_model(model, test_q):
     e5, e40 = error(5), error(40)
     assert e40 < e5
     assert e5 > 1e-3  # five centres cannot reproduce the model
+
+
+def test_compress_is_the_same_on_any_number_of_threads():
+    # k-means' OpenMP reduction rounds differently per thread count (1e-16 on these 400 support
+    # vectors), and the closed loop grew that into another outcome of one seed (mpc-p1, (5,12),
+    # seed 17, before compress ran k-means on one thread)
+    rng = np.random.default_rng(0)
+    full = AvoidanceModel()
+    full.expansions_ = [RBFExpansion(rng.normal(size=(400, 6)), rng.normal(size=400),
+                                     np.full(6, 0.5), 0.1) for _ in range(2)]
+    fits = []
+    for threads in (1, 2, 3):
+        with threadpool_limits(limits=threads, user_api="openmp"):
+            fits.append(full.compress(15))
+    for other in fits[1:]:
+        for a, b in zip(fits[0].expansions_, other.expansions_, strict=True):
+            assert np.array_equal(a.centres, b.centres) and np.array_equal(a.coef, b.coef)
 
 
 def test_compress_keeps_metadata(model, test_q):

@@ -24,6 +24,7 @@ from sklearn.cluster import KMeans
 from sklearn.model_selection import GridSearchCV, KFold
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
+from threadpoolctl import threadpool_limits
 
 from mpcattack.errors import InputError
 from mpcattack.learning.features import FEATURES, Q_OUT, feature_map
@@ -125,7 +126,10 @@ class AvoidanceModel:
             if k == len(e.coef):  # every support vector is a centre: the expansion is exact
                 out.expansions_.append(e)
                 continue
-            km = KMeans(k, n_init=4, random_state=random_state).fit(e.centres * w)
+            # k-means sums its clusters in OpenMP threads, whose count changes the rounding;
+            # the closed loop grows that 1e-16 into another run, so one thread, everywhere
+            with threadpool_limits(limits=1, user_api="openmp"):
+                km = KMeans(k, n_init=4, random_state=random_state).fit(e.centres * w)
             centres = km.cluster_centers_ / w
             fit_points = np.vstack([e.centres, centres])
             target = e(fit_points) - e.bias
