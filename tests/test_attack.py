@@ -220,7 +220,7 @@ def test_theorem5_check_hand_values():
 def _instrument(agent):
     """Record, per control step, the planner's victim estimate after its step, the steps on
     which Algorithm 3 decided to stay still and the decision steps (sensor instants)."""
-    log = {"estimate": {}, "idle": [], "decisions": []}
+    log = {"estimate": {}, "idle": [], "decisions": [], "still": []}
     step = agent.step
 
     def recorded_step(observation):
@@ -236,6 +236,7 @@ def _instrument(agent):
 
         def recorded_still(decision):
             idle = still(decision)
+            log["still"].append((decision, idle))
             if idle:
                 log["idle"].append(decision.step)
             return idle
@@ -351,6 +352,28 @@ def test_shortest_never_idles_by_choice(runs, seed):
     assert not hasattr(agent, "idle_decisions") and agent.test_log["idle"] == []
     m = result.metrics
     assert m["active_ratio"] > 0.9
+
+
+@pytest.mark.slow
+def test_alternate_idle_rule_idles_every_other_attack_decision(paper_sim, dwa_learning):
+    """The construction in the proof of Theorem 5 (labelled option): an attack decision is idle
+    exactly when the one before it was not and (27d) eta_1 <= ||p_a - p_v|| <= eta_2 holds for
+    the victim now and as predicted at the next sensor instant."""
+    result, agent = _run(paper_sim, dwa_learning, "sampling-handsoff", 0,
+                         options={"idle_rule": "alternate"})
+    assert result.metrics["planner"] == "sampling-handsoff (idle_rule=alternate)"
+    eta, eta_2 = paper_sim.attacker.safety_distance, paper_sim.attacker.safety_distance_max
+    calls = agent.test_log["still"]
+    assert len(calls) > 20
+    previous_idle = False
+    for decision, idle in calls:
+        gaps = [np.hypot(*(decision.attacker - p))
+                for p in (decision.now.position, decision.next_pose[:2])]
+        assert idle == (not previous_idle and all(eta <= g <= eta_2 for g in gaps))
+        previous_idle = idle
+    assert 0 < agent.idle_decisions == sum(idle for _, idle in calls) <= (len(calls) + 1) // 2
+    with pytest.raises(InputError, match="^--idle_rule: must be one of algorithm3, alternate"):
+        make_planner("sampling-handsoff", TRAP, idle_rule="every-third")
 
 
 @pytest.fixture(scope="module")

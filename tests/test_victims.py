@@ -277,7 +277,7 @@ def test_apf_without_vortex_cannot_be_pushed_toward_a_trap_square_to_its_goal():
     sc = load_scenario("paper-sim")
     sc = replace(sc, victim=replace(sc.victim, apf=replace(sc.victim.apf, vortex_gain=0.0)))
     for trap in sc.attack.traps:
-        r = study.reachability(sc, make_victim("apf"), np.asarray(trap), 6, 11)
+        r = study.reachability(sc, make_victim("apf"), np.asarray(trap), n_distance=6, n_bearing=11)
         assert r["goal_off_trap_deg"] == pytest.approx(90.0, abs=1e-9)
         assert r["forward"] <= 1e-12
         assert r["error_deg"] >= 90.0 - 1e-9
