@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,8 +16,9 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
 from threadpoolctl import threadpool_limits
 
-from mpcattack.errors import InputError
-from mpcattack.learning.dataset import _rate
+from mpcattack.errors import InputError, LearningFailed
+from mpcattack.learning.dataset import _rate, build_dataset
+from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import (
     CHORD_FACTOR,
     FEATURES,
@@ -29,6 +31,7 @@ from mpcattack.learning.features import (
 )
 from mpcattack.learning.model import FORMAT_VERSION, AvoidanceModel, RBFExpansion
 from mpcattack.metrics import learning_metrics, mean_directional_accuracy
+from mpcattack.scenarios import load_scenario
 
 T = 0.1  # sensor period of the synthetic victim, s
 GRID = {"C": [1.0, 10.0], "epsilon": [0.05], "gamma": [0.1, 0.3]}
@@ -539,7 +542,6 @@ def _same(a, b):
 @pytest.mark.slow
 def test_learn_end_to_end_paper_sim():
     from mpcattack.learning.runner import learn
-    from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
     def run():
@@ -642,3 +644,16 @@ def test_checkpoint_resumes_across_smoother_settings_only(tmp_path, monkeypatch)
     with pytest.raises(AssertionError, match="simulated again"):
         runner.learn(sc, make_victim("dwa"), n_samples=30, sigma=0.03, progress=False,
                      checkpoint=path)
+
+
+def test_too_few_goal_tracks_is_a_learning_failure(dwa_learning):
+    """p^_g is the least-squares crossing of the goal-bound tracks (line 10 of Algorithm 1), so
+    one track cannot give it: learning fails with one line (exit 1 from the CLI), not with
+    estimation's ValueError."""
+    traj = dwa_learning.trajectory
+    log = ExcitationLog.from_dict(traj.meta["excitation_log"])
+    assert len(log.tracks) >= 2
+    with pytest.raises(LearningFailed, match=r"^goal estimate p\^_g: tracks: need at least two "
+                                             r"non-parallel tracks, got 1$"):
+        build_dataset(traj, replace(log, tracks=log.tracks[:1]), load_scenario("paper-sim"),
+                      "unicycle")

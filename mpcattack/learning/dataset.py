@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimation import estimate_goal, finite_difference
+from mpcattack.errors import LearningFailed
 from mpcattack.geometry import wrap_angle
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import q_in, q_out
@@ -170,7 +171,10 @@ def build_dataset(
 
     radius = probe_value("approach")
     angle = (probe_value("sweep_low"), probe_value("sweep_high"))
-    goal = estimate_goal([traj.observation[a:b] for a, b in log.tracks], robust=True)
+    try:
+        goal = estimate_goal([traj.observation[a:b] for a, b in log.tracks], robust=True)
+    except ValueError as exc:  # too few goal-bound tracks, or only parallel ones
+        raise LearningFailed(f"goal estimate p^_g: {exc}") from None
 
     rows = _usable(est, np.array(log.samples, dtype=np.int64))
     qi, qo = _samples(est, rows, attacker, goal.position)
