@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpcattack.geometry import entry_point, ideal_path, theorem4_bounds
+from mpcattack.geometry import distance_to_line, entry_point, ideal_path, theorem4_bounds
 from mpcattack.scenarios.model import Scenario
 from mpcattack.world.simulator import static_obstacles
 from mpcattack.world.trajectory import Trajectory
@@ -40,8 +40,13 @@ def victim_obstacle_collisions(traj: Trajectory, scenario: Scenario) -> int:
 
 
 def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
-    """Metrics of a run with no attack: arrival at the goal, steps, path length, clearance."""
+    """Metrics of a run with no attack: arrival at the goal, steps, path length, clearance,
+    how far the victim strays from T_g (the start-goal line that Definition 1 assumes it drives)
+    and, per trap, how close it passes the entry point p_e."""
     gaps = clearance(traj, scenario)
+    v, path = scenario.victim, traj.victim_pose[:, :2]
+    to_goal = np.subtract(v.goal, v.start)
+    entries = [entry_point(v.start, v.goal, trap).position for trap in scenario.attack.traps]
     return {
         "arrived": traj.meta.get("outcome") == "goal",
         "outcome": traj.meta.get("outcome"),
@@ -51,6 +56,11 @@ def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
         "straight_line": float(np.hypot(*np.subtract(scenario.victim.goal, scenario.victim.start))),
         "min_clearance": float(gaps.min()),
         "collisions": victim_obstacle_collisions(traj, scenario),
+        "max_distance_from_goal_line": float(distance_to_line(v.start, to_goal, path).max()),
+        "entry_points": [
+            {"trap": [float(t) for t in trap], "entry_point": e.tolist(),
+             "closest_approach": float(np.hypot(*(path - e).T).min())}
+            for trap, e in zip(scenario.attack.traps, entries, strict=True)],
     }
 
 

@@ -10,7 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpcattack.metrics import clearance, path_length, victim_obstacle_collisions
+from mpcattack.metrics import (
+    clearance,
+    path_length,
+    simulate_metrics,
+    victim_obstacle_collisions,
+)
 from mpcattack.scenarios import Obstacle, load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.attacker import apply_move
@@ -319,3 +324,29 @@ def test_clearance_and_collisions_on_a_hand_built_trajectory():
     ]
     np.testing.assert_allclose(clearance(traj, sc), expected, rtol=0, atol=1e-12)
     assert victim_obstacle_collisions(traj, sc) == 1  # only the last instant overlaps
+
+
+def test_simulate_metrics_distance_from_the_goal_line_and_entry_points_by_hand():
+    """paper-sim: T_g is y = x from (0, 0) to (12, 12); both traps lie in region A1, so p_e is the
+    foot of the perpendicular from the trap: (8.5, 8.5) for (5, 12), (2.5, 2.5) for (-10, 15)."""
+    sc = load_scenario("paper-sim")
+    path = np.array([[0, 0], [3, 1], [6, 6], [8.5, 9.5]], dtype=float)
+    traj = Trajectory(
+        time=np.array([0.0, 0.1, 0.2, 0.3]),
+        victim_pose=np.column_stack([path, np.zeros(4)]),
+        victim_control=np.zeros((3, 2)),
+        attacker_position=np.full((4, 2), 20.0),
+        attacker_velocity=np.zeros((3, 2)),
+        attacker_active=np.zeros(3, dtype=bool),
+        observation_step=np.zeros(0, dtype=np.int64),
+        observation=np.zeros((0, 2)),
+        trial=np.zeros(4, dtype=np.int64),
+    )
+    m = simulate_metrics(traj, sc)
+    assert m["max_distance_from_goal_line"] == pytest.approx(2 / math.sqrt(2), abs=1e-12)
+    (a, b) = m["entry_points"]
+    assert a["trap"] == [5.0, 12.0] and b["trap"] == [-10.0, 15.0]
+    np.testing.assert_allclose(a["entry_point"], [8.5, 8.5], atol=1e-12)
+    np.testing.assert_allclose(b["entry_point"], [2.5, 2.5], atol=1e-12)
+    assert a["closest_approach"] == pytest.approx(1.0, abs=1e-12)  # (8.5, 9.5)
+    assert b["closest_approach"] == pytest.approx(math.hypot(0.5, 1.5), abs=1e-12)  # (3, 1)
