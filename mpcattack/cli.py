@@ -118,6 +118,7 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     from mpcattack.world.trajectory import Trajectory
 
     scenario = load_scenario(args.scenario)
+    options = _planner_options(args)
     spec = args.victim or scenario.victim.kind
     model = AvoidanceModel.load(args.model)
     record = excitation_path(args.model)
@@ -134,7 +135,7 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     result = refine(model, data.q_in, data.q_out, scenario, make_victim(spec), args.planner,
                     traps, episodes=args.episodes, rounds=args.rounds,
-                    seed=args.seed, planner_options=_planner_options(args),
+                    seed=args.seed, planner_options=options,
                     progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"),
                     n_jobs=args.jobs)
     path = result.model.save(out)
@@ -152,6 +153,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
 
     scenario = load_scenario(args.scenario)
     trap = parse_trap(args.trap, scenario)
+    options = _planner_options(args)
     spec = args.victim or scenario.victim.kind
     victim = make_victim(spec)
     out = Path(args.out or f"runs/attack-{scenario.name}-{Path(spec).name}-{args.planner}"
@@ -172,7 +174,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     model = AvoidanceModel.load(model_path)
     knowledge = knowledge_from(model, scenario, oracle=args.oracle)
     result = run_attack(scenario, victim, args.planner, knowledge, trap, seed=args.seed,
-                        planner_options=_planner_options(args))
+                        planner_options=options)
     result.trajectory.meta["victim"] = spec
     metrics = {**result.metrics, "victim": spec, "model": str(model_path),
                "trajectory": str(result.trajectory.save(out / "trajectory.npz"))}
@@ -184,10 +186,26 @@ def cmd_attack(args: argparse.Namespace) -> dict:
 
 
 def _planner_options(args: argparse.Namespace) -> dict:
-    """Options the chosen planner takes from the command line (only those given)."""
+    """Options the chosen planner takes from the command line (only those given), checked on
+    the planner before any work starts."""
+    from mpcattack.experiment import parse_planner_options
+    from mpcattack.planners import make_planner
+
     given = {"solver": args.solver, "horizon": args.horizon, "lead": args.lead,
              "codegen": False if args.no_codegen else None}
-    return {k: v for k, v in given.items() if v is not None}
+    flags = {k: v for k, v in given.items() if v is not None}
+    options = parse_planner_options(args.planner_option)
+    twice = sorted(set(flags) & set(options))
+    if twice:
+        raise InputError(f"--planner-option {twice[0]}: also given as its own flag")
+    named = set(options)
+    options.update(flags)
+    try:  # an unknown or bad option fails here, named as the user gave it
+        make_planner(args.planner, (0.0, 0.0), **options)
+    except InputError as exc:
+        key = str(exc)[2:].split(":")[0]
+        raise (InputError(f"--planner-option {str(exc)[2:]}") if key in named else exc) from None
+    return options
 
 
 def _attack_options(p: argparse.ArgumentParser) -> None:
@@ -200,6 +218,9 @@ def _attack_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-codegen", action="store_true",
                    help="solve in CasADi's interpreter, not through the NLP compiled to C with "
                         "gcc (built once per model, then cached) (mpc-*)")
+    p.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other option of the planner (repeatable), e.g. centres=30 or "
+                        "idle_rule=alternate; values are read as JSON")
 
 
 def build_parser() -> argparse.ArgumentParser:

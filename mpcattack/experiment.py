@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,6 +84,21 @@ def parse_traps(text: str, scenario: Scenario,
     if tokens in ([], ["all"]):
         return [(float(x), float(y)) for x, y in scenario.attack.traps]
     return [parse_trap(t, scenario, field) for t in tokens]
+
+
+def parse_planner_options(pairs: list[str], field: str = "--planner-option") -> dict:
+    """``["centres=30", "solver=sqp"]`` -> ``{"centres": 30, "solver": "sqp"}``: each value is
+    read as JSON (numbers, true/false, null, lists) and otherwise kept as text."""
+    options = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise InputError(f"{field}: expected KEY=VALUE (got {pair!r})")
+        try:
+            options[key] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key] = text
+    return options
 
 
 def run_attack(

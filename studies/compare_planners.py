@@ -144,20 +144,6 @@ def load_model(path: str | Path, max_sector_deg: float | None):
 
 
 # ---- runs -----------------------------------------------------------------------------------
-def parse_options(pairs: list[str]) -> dict:
-    """``["compression_seed=1", "solver=sqp"]`` -> ``{"compression_seed": 1, "solver": "sqp"}``."""
-    options = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"--planner-option: expected KEY=VALUE (got {pair!r})")
-        try:
-            options[key] = json.loads(text)
-        except json.JSONDecodeError:
-            options[key] = text
-    return options
-
-
 def run_path(out: Path, planner: str, trap, seed: int) -> Path:
     return out / f"{planner}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
 
@@ -465,7 +451,7 @@ def main() -> None:
     args = parser.parse_args(join_coordinates(sys.argv[1:]))
 
     from mpcattack.errors import InputError
-    from mpcattack.experiment import parse_traps
+    from mpcattack.experiment import parse_planner_options, parse_traps
     from mpcattack.planners import PLANNERS, make_planner
     from mpcattack.scenarios import load_scenario
 
@@ -476,7 +462,10 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"--planners: unknown {', '.join(unknown)} "
                          f"(registered: {', '.join(PLANNERS)})")
-    args.planner_options = parse_options(args.planner_option)
+    try:
+        args.planner_options = parse_planner_options(args.planner_option)
+    except InputError as exc:
+        raise SystemExit(str(exc)) from None
     for planner in args.planners:  # an option a planner does not take fails here, not per run
         try:
             make_planner(planner, (0.0, 0.0), **args.planner_options)

@@ -149,6 +149,23 @@ BAD = {
         lambda t: [*_common(_model_file(t)), "--no-codegen"],
         ["--codegen", "not an option of planner simple"],
     ),
+    "planner_option_not_key_value": (
+        lambda t: [*_common("X"), "--planner-option", "nokey"],
+        ["--planner-option", "KEY=VALUE", "nokey"],
+    ),
+    "planner_option_unknown": (
+        lambda t: [*_common("X"), "--planner-option", "foo=1"],
+        ["--planner-option foo", "not an option of planner simple"],
+    ),
+    "planner_option_bad_value": (
+        lambda t: ["paper-sim", "--planner", "sampling-handsoff", "--model", "X",
+                   "--planner-option", "idle_rule=x"],
+        ["--planner-option idle_rule", "must be one of algorithm3, alternate", "'x'"],
+    ),
+    "planner_option_and_its_flag": (
+        lambda t: [*_common("X"), "--lead", "1", "--planner-option", "lead=2"],
+        ["--planner-option lead", "also given as its own flag"],
+    ),
 }
 
 
@@ -295,3 +312,10 @@ def test_lead_and_horizon_reach_the_planner_options():
     assert _planner_options(args) == {"lead": 1.5, "horizon": 12}
     args = build_parser().parse_args(["attack", "paper-sim", "--planner", "mpc-p1", "--learn"])
     assert _planner_options(args) == {}
+    args = build_parser().parse_args([
+        "attack", "paper-sim", "--planner", "mpc-p1", "--learn", "--lead", "2",
+        "--planner-option", "centres=30", "--planner-option", "solver=sqp",
+        "--planner-option", 'solver_options={"max_iter": 5}',
+        "--planner-option", "multistart=false"])
+    assert _planner_options(args) == {"lead": 2.0, "centres": 30, "solver": "sqp",
+                                      "solver_options": {"max_iter": 5}, "multistart": False}
