@@ -159,6 +159,11 @@ def attack_metrics(
         "active_steps": active,
         "active_ratio": active / horizon if horizon else float("nan"),
         "attacker_travel": path_length(attacker),
+        # the least active ratio at which that travel fits in the horizon at full speed mu: a
+        # hands-off planner whose attacker follows the victim cannot idle more than this allows
+        "active_ratio_floor": (path_length(attacker) / (scenario.attacker.max_speed * horizon
+                                                        * scenario.timing.control_period)
+                               if horizon else float("nan")),
         "min_distance": float(gaps.min()),
         "eta_violations": int(np.sum(gaps < scenario.attacker.safety_distance - 1e-9)),
         "eta_clips": int(traj.meta.get("eta_violations", 0)),

@@ -102,6 +102,8 @@ def test_attack_metrics_hand_values(paper_sim):
     assert m["active_steps"] == 3
     assert m["active_ratio"] == 0.75
     assert m["attacker_travel"] == pytest.approx(12.9, rel=1e-14)
+    # 12.9 m in 4 steps of 0.1 s at mu = 1.2 m/s (the hand moves exceed mu, so it is > 1)
+    assert m["active_ratio_floor"] == pytest.approx(12.9 / (1.2 * 4 * 0.1), rel=1e-14)
     assert m["min_distance"] == pytest.approx(0.3, rel=1e-12)
     assert m["eta_violations"] == 2  # instants 4 and 5; exactly eta at 2 and 3 is allowed
     assert m["eta_clips"] == 3  # read from the world's count in meta
@@ -140,6 +142,7 @@ def test_attack_metrics_attack_never_started(paper_sim):
     assert m["horizon"] == 0
     assert m["path_length"] == 0.0 and m["path_ratio"] == 0.0
     assert m["active_steps"] == 0 and math.isnan(m["active_ratio"])
+    assert math.isnan(m["active_ratio_floor"])
     assert m["attacker_travel"] == 0.0
     assert m["min_distance"] == pytest.approx(math.hypot(3.0, 1.7), rel=1e-14)  # last instant
     assert m["eta_violations"] == 0
