@@ -53,7 +53,8 @@ class SamplingHandsOff(SamplingShortest):
         self.was_idle = False  # the last attack decision (for idle_rule="alternate")
 
     def stay_still(self, d: Decision) -> bool:
-        """Algorithm 3's criteria (lines 6 and 12) for an idle step at decision ``d``."""
+        """Algorithm 3's criteria (lines 6 and 12) for an idle step at decision ``d``, or with
+        ``idle_rule="alternate"`` every other decision; (27b) and (27d) in both cases."""
         d_vt = float(self.trap_distance(d.now.position)[0])
         previous, self.previous = self.previous, d_vt
         gaps = np.hypot(*(d.attacker - np.vstack([d.now.position, d.next_pose[:2]])).T)
