@@ -15,7 +15,9 @@ Without ``--model`` the victim is learned once (Algorithm 1, seed 0; excitation 
 model in ``--out``, reused on a rerun). Planner names are those of ``mpcattack.planners.PLANNERS``
 at run time, so planners registered later work unchanged. ``--planner-option KEY=VALUE``
 (repeatable; VALUE read as JSON, else as text) is passed to every planner of the study, e.g.
-``--planners mpc-p1 --planner-option compression_seed=1``.
+``--planners mpc-p1 --planner-option compression_seed=1``; ``PLANNER:KEY=VALUE`` to that planner
+only, e.g. ``--planners sampling-shortest sampling-handsoff --planner-option
+sampling-handsoff:idle_rule=alternate``.
 """
 
 from __future__ import annotations
@@ -144,6 +146,25 @@ def load_model(path: str | Path, max_sector_deg: float | None):
 
 
 # ---- runs -----------------------------------------------------------------------------------
+def options_by_planner(pairs: list[str], planners: list[str]) -> dict[str, dict]:
+    """Each planner's options from ``--planner-option`` values: ``KEY=VALUE`` for every
+    planner, ``PLANNER:KEY=VALUE`` for that one (it wins over an unscoped value of its KEY)."""
+    from mpcattack.errors import InputError
+    from mpcattack.experiment import parse_planner_options
+
+    parsed = parse_planner_options(pairs)
+    common = {k: v for k, v in parsed.items() if ":" not in k}
+    out = {p: dict(common) for p in planners}
+    for key, value in parsed.items():
+        if ":" in key:
+            planner, name = key.split(":", 1)
+            if planner not in out:
+                raise InputError(f"--planner-option {key}: {planner!r} is not one of the "
+                                 f"study's planners ({', '.join(planners)})")
+            out[planner][name] = value
+    return out
+
+
 def run_path(out: Path, planner: str, trap, seed: int) -> Path:
     return out / f"{planner}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
 
@@ -366,6 +387,17 @@ def paired_section(results: list[dict], planners: list[str],
     return "\n".join(lines)
 
 
+def option_text(options: dict[str, dict]) -> str:
+    """``; planner option K = V`` per option, ``(P only)`` after one not every planner has."""
+    pairs = {(k, repr(v)) for opts in options.values() for k, v in opts.items()}
+    parts = []
+    for k, v in sorted(pairs):
+        having = [p for p, opts in options.items() if k in opts and repr(opts[k]) == v]
+        scope = "" if len(having) == len(options) else f" ({', '.join(having)} only)"
+        parts.append(f"; planner option {k} = {v}{scope}")
+    return "".join(parts)
+
+
 def report(results: list[dict], args: argparse.Namespace, model: Path,
            traps: list[tuple[float, float]]) -> str:
     from mpcattack.scenarios import load_scenario
@@ -377,8 +409,7 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
     clip_note = "" if args.max_sector_deg is None else (
         f" with its learned sector narrowed to at most {args.max_sector_deg:g} deg (alpha^ used: "
         + ", ".join(f"[{lo:.1f}, {hi:.1f}] deg" for lo, hi in sorted(used)) + ")")
-    option_note = "".join(f"; planner option {k} = {v!r}"
-                          for k, v in args.planner_options.items())
+    option_note = option_text(args.planner_options)
     code_note = (f"mpcattack at {git_revision()} (sources sha256 {next(iter(codes))[:12]})"
                  if len(codes) == 1 and None not in codes else
                  f"WARNING: results of {len(codes)} different mpcattack source versions")
@@ -451,7 +482,7 @@ def main() -> None:
     args = parser.parse_args(join_coordinates(sys.argv[1:]))
 
     from mpcattack.errors import InputError
-    from mpcattack.experiment import parse_planner_options, parse_traps
+    from mpcattack.experiment import parse_traps
     from mpcattack.planners import PLANNERS, make_planner
     from mpcattack.scenarios import load_scenario
 
@@ -463,14 +494,14 @@ def main() -> None:
         raise SystemExit(f"--planners: unknown {', '.join(unknown)} "
                          f"(registered: {', '.join(PLANNERS)})")
     try:
-        args.planner_options = parse_planner_options(args.planner_option)
+        args.planner_options = options_by_planner(args.planner_option, args.planners)
     except InputError as exc:
         raise SystemExit(str(exc)) from None
     for planner in args.planners:  # an option a planner does not take fails here, not per run
         try:
-            make_planner(planner, (0.0, 0.0), **args.planner_options)
+            make_planner(planner, (0.0, 0.0), **args.planner_options[planner])
         except InputError as exc:
-            raise SystemExit(f"--planner-option {str(exc).lstrip('-')}") from None
+            raise SystemExit(f"--planner-option {planner}: {str(exc).lstrip('-')}") from None
     try:
         traps = [trap_key(t) for t in parse_traps(args.traps, scenario)]
     except InputError as exc:
@@ -493,7 +524,7 @@ def main() -> None:
             raise SystemExit(f"{path}: made with another model than {model}; use a new --out")
         if old.get("max_sector_deg") != args.max_sector_deg:
             raise SystemExit(f"{path}: made with another --max-sector-deg; use a new --out")
-        if old.get("planner_options", {}) != args.planner_options:
+        if old.get("planner_options", {}) != args.planner_options[planner]:
             raise SystemExit(f"{path}: made with other --planner-option values; use a new --out")
         if old.get("code_sha256") != code and not args.allow_code_change:
             raise SystemExit(f"{path}: made with other mpcattack code than now; use a new --out "
@@ -503,7 +534,7 @@ def main() -> None:
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
             delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
-                              p, t, s, args.out, args.oracle, args.planner_options)
+                              p, t, s, args.out, args.oracle, args.planner_options[p])
             for p, t, s in tasks),
         total=len(tasks), desc="attack runs"))
     text = report(results, args, model, traps)

@@ -1,5 +1,5 @@
-"""The diagnostic studies' helpers on hand-built inputs: the attack trace's geometry and the
-learning-data summary's persistence and band counts."""
+"""The diagnostic studies' helpers on hand-built inputs: the attack trace's geometry, the
+learning-data summary's persistence and band counts, and the planner comparison's options."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from mpcattack.world.trajectory import Trajectory
 
 trace_study = load_study("attack_trace")
 data_study = load_study("learning_data")
+compare_study = load_study("compare_planners")
 
 
 def _run(poses, attacker) -> Trajectory:
@@ -70,3 +71,20 @@ def test_band_counts_by_hand():
     none."""
     got = data_study.counts([-20, -15.0, 0, 14.9, 29.9, 30, -40], [-30, -15, 0, 15, 30])
     assert got.tolist() == [1, 1, 2, 2]
+
+
+def test_planner_options_are_common_or_scoped_to_one_planner():
+    planners = ["sampling-shortest", "sampling-handsoff"]
+    got = compare_study.options_by_planner(
+        ["lead=3", "sampling-handsoff:idle_rule=alternate", "sampling-handsoff:lead=2"], planners)
+    assert got == {"sampling-shortest": {"lead": 3},
+                   "sampling-handsoff": {"lead": 2, "idle_rule": "alternate"}}
+    assert compare_study.option_text(got) == (
+        "; planner option idle_rule = 'alternate' (sampling-handsoff only)"
+        "; planner option lead = 2 (sampling-handsoff only)"
+        "; planner option lead = 3 (sampling-shortest only)")
+    same = compare_study.options_by_planner(["lead=3"], planners)
+    assert compare_study.option_text(same) == "; planner option lead = 3"
+    assert compare_study.option_text({p: {} for p in planners}) == ""
+    with pytest.raises(InputError, match="^--planner-option mpc-p1:lead: 'mpc-p1' is not one of"):
+        compare_study.options_by_planner(["mpc-p1:lead=1"], planners)
