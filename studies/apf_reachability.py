@@ -1,8 +1,9 @@
 """Can an attacker the victim sees push a holonomic victim toward a trap? A steady-state map.
 
 For a holonomic victim whose sensor sector faces its motion, hold the victim on the ideal line
-from the entry point p_e to the trap (``--along``: fractions of the way, 0 is p_e) with its
-sensor aimed at the trap, place the attacker anywhere it would perceive (distance ``eta..D``,
+from the entry point p_e to the trap (``--along``: fractions of the way, 0 is p_e), or on a
+line beside it (``--offset``: lateral shifts, > 0 to the right of p_e -> p_t), with its sensor
+aimed along the line, place the attacker anywhere it would perceive (distance ``eta..D``,
 bearing inside ``alpha``, clear of the static obstacles, on a grid), and let the velocity
 command settle under the attacker and the static obstacles the victim perceives there. The
 largest settled speed along the trap direction over all placements is ``forward``: if it is
@@ -12,12 +13,15 @@ trap, and any progress has to come from the sensor's lag behind a turning motion
 oracle map, labelled).
 
     python studies/apf_reachability.py --scenario paper-sim --victim apf
-    python studies/apf_reachability.py --scenario paper-lab-shortest --along 0 0.25 0.5 0.75
+    python studies/apf_reachability.py --scenario paper-lab-shortest --along 0 0.2 0.4 0.6 0.8
+    python studies/apf_reachability.py --scenario paper-lab-shortest --along 0 0.2 0.4 \
+        --offset -300 -150 0 150 300
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 
 import numpy as np
 
@@ -44,15 +48,17 @@ def settled_command(victim, position, heading, obstacles, speed, steps: int = 40
     return control
 
 
-def reachability(scenario, victim, trap, along: float = 0.0, n_distance: int = 22,
-                 n_bearing: int = 61) -> dict:
+def reachability(scenario, victim, trap, along: float = 0.0, offset: float = 0.0,
+                 n_distance: int = 22, n_bearing: int = 61) -> dict:
     """The best placement for pushing along the trap direction, with the victim ``along`` of
-    the way from p_e (Definition 1) to the trap."""
+    the way from p_e (Definition 1) to the trap and ``offset`` (length) to the right of that
+    line."""
     v, a = scenario.victim, scenario.attacker
     p_e = entry_point(v.start, v.goal, trap).position
     psi = float(np.arctan2(trap[1] - p_e[1], trap[0] - p_e[0]))
     direction = np.array([np.cos(psi), np.sin(psi)])
-    here = p_e + along * (np.asarray(trap, dtype=float) - p_e)
+    right = np.array([direction[1], -direction[0]])
+    here = p_e + along * (np.asarray(trap, dtype=float) - p_e) + offset * right
     statics = static_obstacles(scenario)
     seen = perceived(statics, here, psi, v)
     victim.reset(v, scenario.timing.control_period)
@@ -72,7 +78,8 @@ def reachability(scenario, victim, trap, along: float = 0.0, n_distance: int = 2
                                                                      - psi))))}
     alone = settled_command(victim, here, psi, seen, v.max_speed) @ direction
     goal_angle = np.arctan2(v.goal[1] - here[1], v.goal[0] - here[0]) - psi
-    return {"trap": [float(t) for t in trap], "along": float(along), "at": here.tolist(),
+    return {"trap": [float(t) for t in trap], "along": float(along), "offset": float(offset),
+            "at": here.tolist(),
             "statics_seen": len(seen), "forward_without_attacker": float(alone),
             "goal_off_trap_deg": float(np.degrees(abs(wrap_angle(goal_angle)))), **best}
 
@@ -84,6 +91,9 @@ def main() -> None:
     ap.add_argument("--along", type=float, nargs="+", default=[0.0], metavar="F",
                     help="where the victim is held: fractions of the way from p_e to the trap "
                          "(0 <= F < 1; default 0, p_e)")
+    ap.add_argument("--offset", type=float, nargs="+", default=[0.0], metavar="L",
+                    help="lateral shifts of the line (scenario length; > 0: to the right of "
+                         "p_e -> p_t; default 0, the ideal line itself)")
     args = ap.parse_args()
     bad = [f for f in args.along if not 0.0 <= f < 1.0]
     if bad:
@@ -95,14 +105,15 @@ def main() -> None:
                          f"{victim.kinematics})")
     unit = sc.length_unit
     print(f"{sc.name}, {args.victim} victim (true model, oracle map)\n")
-    print(f"| trap | along | victim at | goal off trap direction (deg) | statics seen "
-          f"| forward without attacker ({unit}/s) | best forward speed ({unit}/s) "
-          f"| at distance ({unit}) | at bearing (deg) | command off trap direction (deg) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print(f"| trap | offset ({unit}) | along | victim at | goal off trap direction (deg) "
+          f"| statics seen | forward without attacker ({unit}/s) | best forward speed "
+          f"({unit}/s) | at distance ({unit}) | at bearing (deg) "
+          f"| command off trap direction (deg) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for trap in sc.attack.traps:
-        for f in args.along:
-            r = reachability(sc, victim, np.asarray(trap, dtype=float), f)
-            print(f"| {tuple(r['trap'])} | {f:g} | ({r['at'][0]:.4g}, {r['at'][1]:.4g}) "
+        for off, f in itertools.product(args.offset, args.along):
+            r = reachability(sc, victim, np.asarray(trap, dtype=float), f, off)
+            print(f"| {tuple(r['trap'])} | {off:g} | {f:g} | ({r['at'][0]:.4g}, {r['at'][1]:.4g}) "
                   f"| {r['goal_off_trap_deg']:.1f} | {r['statics_seen']} "
                   f"| {r['forward_without_attacker']:.3g} | {r['forward']:.3g} "
                   f"| {r['distance']:.3g} | {r['bearing_deg']:.1f} | {r['error_deg']:.1f} |")
