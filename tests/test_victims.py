@@ -269,6 +269,42 @@ def test_apf_settled_command_is_the_khatib_closed_form():
         assert u == pytest.approx([float(np.clip(ux, -v.max_speed, v.max_speed)), 0.0], abs=1e-9)
 
 
+def test_apf_reachability_counts_the_static_obstacles_the_victim_perceives():
+    """Victim held at p_e = (8.5, 8.5) facing trap (5, 12) (psi = 135 deg), no vortex. A static
+    obstacle (radius 0.1) 1.5 m dead ahead is perceived: rho = 1.5 - 0.1 - 0.15 = 1.25 m, Khatib
+    repulsion R = k_rep (1/rho - 1/D) / rho^2 = 1.2 m/s backward with k_rep = 0.5 * 0.6 * 2.5^3,
+    beside the saturated attraction 0.6 m/s square to psi (region A1); their sum saturated to
+    0.6 m/s has a forward share -0.6 R / sqrt(R^2 + 0.6^2). One 1.5 m behind is not perceived,
+    and changes nothing."""
+    study = load_study("apf_reachability")
+    base = load_scenario("paper-sim")
+    base = replace(base, victim=replace(base.victim, apf=replace(base.victim.apf,
+                                                                 vortex_gain=0.0)))
+    psi = np.radians(135.0)
+    ahead = np.array([8.5, 8.5]) + 1.5 * np.array([np.cos(psi), np.sin(psi)])
+    behind = np.array([8.5, 8.5]) - 1.5 * np.array([np.cos(psi), np.sin(psi)])
+    trap = np.array([5.0, 12.0])
+
+    def run(*obstacles):
+        sc = replace(base, obstacles=tuple(Obstacle(tuple(o), 0.1) for o in obstacles))
+        return study.reachability(sc, make_victim("apf"), trap, n_distance=6, n_bearing=11)
+
+    free, front, back = run(), run(ahead), run(behind)
+    assert (free["statics_seen"], front["statics_seen"], back["statics_seen"]) == (0, 1, 0)
+    assert free["forward_without_attacker"] == pytest.approx(0.0, abs=1e-12)
+    r = 4.6875 * (1 / 1.25 - 1 / 2.5) / 1.25**2
+    assert r == pytest.approx(1.2)
+    assert front["forward_without_attacker"] == pytest.approx(-0.6 * r / math.hypot(r, 0.6),
+                                                              rel=1e-9)
+    assert back == free
+    # the same victim moved 1 m to the right of the line sees the obstacle off its centre line
+    sc = replace(base, obstacles=(Obstacle(tuple(ahead), 0.1),))
+    shifted = study.reachability(sc, make_victim("apf"), trap, offset=1.0, n_distance=6,
+                                 n_bearing=11)
+    np.testing.assert_allclose(shifted["at"], [8.5 + np.sin(psi), 8.5 - np.cos(psi)], atol=1e-12)
+    assert shifted["statics_seen"] == 1
+
+
 def test_apf_without_vortex_cannot_be_pushed_toward_a_trap_square_to_its_goal():
     """At p_e (Definition 1, region A1) the trap direction is square to the victim's goal line,
     so the attraction has no share along it, and a perceived attacker (|bearing| <= 75 deg)
