@@ -175,8 +175,9 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     knowledge = knowledge_from(model, scenario, oracle=args.oracle)
     result = run_attack(scenario, victim, args.planner, knowledge, trap, seed=args.seed,
                         planner_options=options)
-    result.trajectory.meta["victim"] = spec
-    metrics = {**result.metrics, "victim": spec, "model": str(model_path),
+    result.trajectory.meta.update(victim=spec, planner_options=options)
+    metrics = {**result.metrics, "victim": spec, "planner_options": options,
+               "model": str(model_path),
                "trajectory": str(result.trajectory.save(out / "trajectory.npz"))}
     metrics["figure"] = str(plot_attack(result.trajectory, scenario, metrics, out / "attack.png"))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))

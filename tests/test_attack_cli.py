@@ -277,6 +277,7 @@ def test_attack_json_and_files(model_file, dwa_learning, tmp_path, capsys):
     assert result["planner"] == "simple" and result["victim"] == "dwa"
     assert result["trap"] == [5.0, 12.0] and result["seed"] == 1
     assert result["oracle"] is False and result["model"] == str(model_file)
+    assert result["planner_options"] == {} and traj.meta["planner_options"] == {}
     assert result["attack_start"] == 0 and result["solver_failures"] == 0
     assert result["ideal_path"] == pytest.approx(math.dist((5.0, 12.0), result["entry_point"]))
     assert result["plan_ms_median"] > 0 and result["plan_ms_p95"] >= result["plan_ms_median"]
@@ -295,7 +296,8 @@ def test_attack_json_and_files(model_file, dwa_learning, tmp_path, capsys):
 def test_attack_oracle_subprocess(model_file, tmp_path):
     out = tmp_path / "oracle"
     proc = run_cli(["attack", "paper-sim", "--planner", "simple", "--model", str(model_file),
-                    "--oracle", "--seed", "1", "--json", "--out", str(out)], tmp_path, timeout=300)
+                    "--oracle", "--seed", "1", "--planner-option", "lead=0", "--json",
+                    "--out", str(out)], tmp_path, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     result = json.loads(proc.stdout)  # stdout is the JSON and nothing else
@@ -303,6 +305,7 @@ def test_attack_oracle_subprocess(model_file, tmp_path):
     assert result["planner"] == "simple (oracle)" and result["oracle"] is True
     assert traj.meta["planner"] == "simple (oracle)" and traj.meta["oracle"] is True
     assert result["model"] == str(model_file.with_name("sim-dwa-oracle.npz"))
+    assert result["planner_options"] == {"lead": 0} and traj.meta["planner_options"] == {"lead": 0}
 
 
 def test_lead_and_horizon_reach_the_planner_options():
