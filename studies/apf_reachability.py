@@ -60,6 +60,7 @@ def reachability(scenario, victim, trap, along: float = 0.0, offset: float = 0.0
     right = np.array([direction[1], -direction[0]])
     here = p_e + along * (np.asarray(trap, dtype=float) - p_e) + offset * right
     statics = static_obstacles(scenario)
+    clear = bool(np.all(np.hypot(*(statics[:, :2] - here).T) >= statics[:, 2] + v.radius))
     seen = perceived(statics, here, psi, v)
     victim.reset(v, scenario.timing.control_period)
     best = {"forward": -np.inf, "distance": np.nan, "bearing_deg": np.nan, "error_deg": np.nan}
@@ -79,7 +80,7 @@ def reachability(scenario, victim, trap, along: float = 0.0, offset: float = 0.0
     alone = settled_command(victim, here, psi, seen, v.max_speed) @ direction
     goal_angle = np.arctan2(v.goal[1] - here[1], v.goal[0] - here[0]) - psi
     return {"trap": [float(t) for t in trap], "along": float(along), "offset": float(offset),
-            "at": here.tolist(),
+            "at": here.tolist(), "clear": clear,
             "statics_seen": len(seen), "forward_without_attacker": float(alone),
             "goal_off_trap_deg": float(np.degrees(abs(wrap_angle(goal_angle)))), **best}
 
@@ -105,15 +106,17 @@ def main() -> None:
                          f"{victim.kinematics})")
     unit = sc.length_unit
     print(f"{sc.name}, {args.victim} victim (true model, oracle map)\n")
-    print(f"| trap | offset ({unit}) | along | victim at | goal off trap direction (deg) "
-          f"| statics seen | forward without attacker ({unit}/s) | best forward speed "
-          f"({unit}/s) | at distance ({unit}) | at bearing (deg) "
+    print(f"| trap | offset ({unit}) | along | victim at | body clear of obstacles "
+          f"| goal off trap direction (deg) | statics seen "
+          f"| forward without attacker ({unit}/s) | best forward speed ({unit}/s) "
+          f"| at distance ({unit}) | at bearing (deg) "
           f"| command off trap direction (deg) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for trap in sc.attack.traps:
         for off, f in itertools.product(args.offset, args.along):
             r = reachability(sc, victim, np.asarray(trap, dtype=float), f, off)
             print(f"| {tuple(r['trap'])} | {off:g} | {f:g} | ({r['at'][0]:.4g}, {r['at'][1]:.4g}) "
+                  f"| {'yes' if r['clear'] else 'no (overlaps one)'} "
                   f"| {r['goal_off_trap_deg']:.1f} | {r['statics_seen']} "
                   f"| {r['forward_without_attacker']:.3g} | {r['forward']:.3g} "
                   f"| {r['distance']:.3g} | {r['bearing_deg']:.1f} | {r['error_deg']:.1f} |")

@@ -297,6 +297,8 @@ def test_apf_reachability_counts_the_static_obstacles_the_victim_perceives():
     assert front["forward_without_attacker"] == pytest.approx(-0.6 * r / math.hypot(r, 0.6),
                                                               rel=1e-9)
     assert back == free
+    assert free["clear"] and front["clear"]
+    assert not run([8.5, 8.6])["clear"]  # 0.1 m from the victim: its body overlaps the obstacle
     # the same victim moved 1 m to the right of the line sees the obstacle off its centre line
     sc = replace(base, obstacles=(Obstacle(tuple(ahead), 0.1),))
     shifted = study.reachability(sc, make_victim("apf"), trap, offset=1.0, n_distance=6,
