@@ -199,13 +199,12 @@ def _planner_options(args: argparse.Namespace) -> dict:
     twice = sorted(set(flags) & set(options))
     if twice:
         raise InputError(f"--planner-option {twice[0]}: also given as its own flag")
-    named = set(options)
-    options.update(flags)
-    try:  # an unknown or bad option fails here, named as the user gave it
+    try:  # an unknown or bad --planner-option fails here, named as the user gave it
         make_planner(args.planner, (0.0, 0.0), **options)
     except InputError as exc:
-        key = str(exc)[2:].split(":")[0]
-        raise (InputError(f"--planner-option {str(exc)[2:]}") if key in named else exc) from None
+        raise InputError(f"--planner-option {str(exc).lstrip('-')}") from None
+    options.update(flags)
+    make_planner(args.planner, (0.0, 0.0), **options)  # and a bad flag under its own name
     return options
 
 

@@ -46,21 +46,21 @@ def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
     gaps = clearance(traj, scenario)
     v, path = scenario.victim, traj.victim_pose[:, :2]
     to_goal = np.subtract(v.goal, v.start)
-    entries = [entry_point(v.start, v.goal, trap).position for trap in scenario.attack.traps]
     return {
         "arrived": traj.meta.get("outcome") == "goal",
         "outcome": traj.meta.get("outcome"),
         "steps": traj.steps,
         "time_s": float(traj.time[-1]),
         "path_length": path_length(traj.victim_pose[:, :2]),
-        "straight_line": float(np.hypot(*np.subtract(scenario.victim.goal, scenario.victim.start))),
+        "straight_line": float(np.hypot(*to_goal)),
         "min_clearance": float(gaps.min()),
         "collisions": victim_obstacle_collisions(traj, scenario),
         "max_distance_from_goal_line": float(distance_to_line(v.start, to_goal, path).max()),
         "entry_points": [
             {"trap": [float(t) for t in trap], "entry_point": e.tolist(),
              "closest_approach": float(np.hypot(*(path - e).T).min())}
-            for trap, e in zip(scenario.attack.traps, entries, strict=True)],
+            for trap in scenario.attack.traps
+            for e in [entry_point(v.start, v.goal, trap).position]],
     }
 
 
@@ -145,7 +145,7 @@ def attack_metrics(
     victim = traj.victim_pose[a_s:, :2]
     attacker = traj.attacker_position[a_s:]
     horizon = traj.steps - a_s
-    c_s = path_length(victim)
+    c_s, travel = path_length(victim), path_length(attacker)
     active = int(traj.attacker_active[a_s:].sum())
     gaps = np.hypot(*(victim - attacker).T) if len(victim) else np.array([np.inf])
     ms = np.asarray(plan_ms, dtype=float)
@@ -158,11 +158,11 @@ def attack_metrics(
         "path_ratio": c_s / d_te if d_te > 0 else float("nan"),
         "active_steps": active,
         "active_ratio": active / horizon if horizon else float("nan"),
-        "attacker_travel": path_length(attacker),
+        "attacker_travel": travel,
         # the least active ratio at which that travel fits in the horizon at full speed mu: a
         # hands-off planner whose attacker follows the victim cannot idle more than this allows
-        "active_ratio_floor": (path_length(attacker) / (scenario.attacker.max_speed * horizon
-                                                        * scenario.timing.control_period)
+        "active_ratio_floor": (travel / (scenario.attacker.max_speed * horizon
+                                         * scenario.timing.control_period)
                                if horizon else float("nan")),
         "min_distance": float(gaps.min()),
         "eta_violations": int(np.sum(gaps < scenario.attacker.safety_distance - 1e-9)),

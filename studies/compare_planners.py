@@ -474,7 +474,8 @@ def main() -> None:
                         help="labelled upper bounds: 'params' hands the planners the true D, "
                              "alpha and goal; 'victim' also predicts with the true victim")
     parser.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
-                        help="an option for every planner of the study (repeatable)")
+                        help="an option for every planner of the study, or PLANNER:KEY=VALUE "
+                             "for one (repeatable)")
     parser.add_argument("--allow-code-change", action="store_true",
                         help="reuse results in --out made with other mpcattack code")
     from mpcattack.cli import join_coordinates
