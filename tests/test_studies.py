@@ -88,3 +88,44 @@ def test_planner_options_are_common_or_scoped_to_one_planner():
     assert compare_study.option_text({p: {} for p in planners}) == ""
     with pytest.raises(InputError, match="^--planner-option mpc-p1:lead: 'mpc-p1' is not one of"):
         compare_study.options_by_planner(["mpc-p1:lead=1"], planners)
+
+
+tracker_study = load_study("tracker_error")
+
+
+def _circle_run(speed: float, turn: float, n: int, dt: float = 0.1) -> Trajectory:
+    """An exact unicycle on a circle (constant speed and turn rate), sensed without noise at
+    every 0.1 s step."""
+    t = np.arange(n + 1) * dt
+    heading = np.pi / 4 + turn * t
+    x = speed / turn * (np.sin(heading) - np.sin(np.pi / 4))
+    y = -speed / turn * (np.cos(heading) - np.cos(np.pi / 4))
+    control = np.tile([speed, turn], (n, 1))
+    return Trajectory(
+        time=t, victim_pose=np.column_stack([x, y, heading]), victim_control=control,
+        attacker_position=np.zeros((n + 1, 2)), attacker_velocity=np.zeros((n, 2)),
+        attacker_active=np.zeros(n, dtype=bool), observation_step=np.arange(n + 1),
+        observation=np.column_stack([x, y]), trial=np.zeros(n + 1, dtype=np.int64),
+    )
+
+
+def test_tracker_error_vanishes_on_a_motion_the_filter_models_exactly():
+    """A constant-turn unicycle sensed without noise: after the filter settles its heading and
+    turn rate are the true ones, for any process noise; only the moving instants after the
+    skip are scored."""
+    from mpcattack.scenarios import load_scenario  # noqa: PLC0415
+
+    sc = load_scenario("paper-sim")
+    traj = _circle_run(speed=0.6, turn=0.4, n=300)
+    for yaw in (3.0, 0.5):
+        heading, turn, n = tracker_study.tracker_errors(traj, sc, yaw, 1.0, skip=100)
+        assert n == 201
+        assert heading < 1e-3 and turn < 1e-3
+
+
+def test_tracker_error_needs_a_moving_victim():
+    from mpcattack.scenarios import load_scenario  # noqa: PLC0415
+
+    traj = _circle_run(speed=0.1, turn=0.4, n=50)  # below half of v_max = 0.6 throughout
+    with pytest.raises(ValueError, match="moving"):
+        tracker_study.tracker_errors(traj, load_scenario("paper-sim"), 1.0, 1.0)
