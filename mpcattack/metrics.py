@@ -46,6 +46,12 @@ def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
     gaps = clearance(traj, scenario)
     v, path = scenario.victim, traj.victim_pose[:, :2]
     to_goal = np.subtract(v.goal, v.start)
+
+    def entry(trap) -> dict:
+        e = entry_point(v.start, v.goal, trap).position
+        return {"trap": [float(t) for t in trap], "entry_point": e.tolist(),
+                "closest_approach": float(np.hypot(*(path - e).T).min())}
+
     return {
         "arrived": traj.meta.get("outcome") == "goal",
         "outcome": traj.meta.get("outcome"),
@@ -56,11 +62,7 @@ def simulate_metrics(traj: Trajectory, scenario: Scenario) -> dict:
         "min_clearance": float(gaps.min()),
         "collisions": victim_obstacle_collisions(traj, scenario),
         "max_distance_from_goal_line": float(distance_to_line(v.start, to_goal, path).max()),
-        "entry_points": [
-            {"trap": [float(t) for t in trap], "entry_point": e.tolist(),
-             "closest_approach": float(np.hypot(*(path - e).T).min())}
-            for trap in scenario.attack.traps
-            for e in [entry_point(v.start, v.goal, trap).position]],
+        "entry_points": [entry(trap) for trap in scenario.attack.traps],
     }
 
 

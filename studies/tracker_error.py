@@ -43,16 +43,15 @@ def tracker_errors(traj: Trajectory, scenario, yaw_accel: float, accel: float,
     true_heading = traj.victim_pose[traj.observation_step, 2]
     true_speed, true_turn = traj.victim_control[at, 0], traj.victim_control[at, 1]
     moving = true_speed > 0.5 * scenario.victim.max_speed
-    heading_err, turn_err = [], []
+    errors = []  # (heading, turn rate) per scored instant
     for k, z in enumerate(traj.observation):
         est = tracker.update(z)
         if est is not None and k >= skip and moving[k]:
-            heading_err.append(float(wrap_angle(est.heading - true_heading[k])))
-            turn_err.append(float(est.vel[1] - true_turn[k]))
-    if not heading_err:
+            errors.append((wrap_angle(est.heading - true_heading[k]), est.vel[1] - true_turn[k]))
+    if not errors:
         raise ValueError("trajectory: no sensor instant with the victim moving after --skip")
-    rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
-    return rms(heading_err), rms(turn_err), len(heading_err)
+    heading, turn = np.sqrt(np.mean(np.square(errors), axis=0))
+    return float(heading), float(turn), len(errors)
 
 
 def main(argv: list[str] | None = None) -> int:
