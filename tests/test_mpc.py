@@ -117,11 +117,11 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     lin = _LinearVictim()
 
     class LinearMPC(MPCP1):
-        def victim_step(self):
+        def victim_steps(self):
             pose, vel, pa = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("pa", 2)
             push = ca.mtimes(ca.DM(lin.K), pose[:2] - pa)
             nxt = ca.vertcat(pose[:2] + ca.DM(lin.c) + push, pose[2])
-            return ca.Function("lin", [pose, vel, pa], [nxt, vel])
+            return [ca.Function("lin", [pose, vel, pa], [nxt, vel])]
 
     N = 6
     tight = {"ipopt.tol": 1e-10, "ipopt.acceptable_iter": 1000}

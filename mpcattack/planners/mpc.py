@@ -59,8 +59,12 @@ class RecedingHorizon(SamplingShortest):
     about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
     interpreter, the same numbers about 1.4x slower; ``compression_seed`` the k-means seed of
     the compressed surrogate (not the run's seed: the planning model depends on the learned
-    model only, so one compiled problem serves every run); ``solver_options`` extra nlpsol
-    options; ``lead`` as :class:`~mpcattack.planners.attack.AttackPlanner`'s.
+    model only, so one compiled problem serves every run); ``ensemble``: plan through that
+    many compressions at once (k-means seeds ``compression_seed`` and on), one victim rollout
+    each, the cost averaged over them and the soft constraints imposed on every rollout, so
+    the plan cannot lean on one compression's artefacts (1: a single surrogate);
+    ``solver_options`` extra nlpsol options; ``lead`` as
+    :class:`~mpcattack.planners.attack.AttackPlanner`'s.
     """
 
     name = "mpc"
@@ -69,7 +73,7 @@ class RecedingHorizon(SamplingShortest):
                  centres: int | None = 15, regularisation: float = 1e-2,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
-                 codegen: bool = True, compression_seed: int = 0,
+                 codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,
                  solver_options: dict | None = None, lead: float = 0.0) -> None:
         super().__init__(trap, seed, lead)
         if horizon < 1:
@@ -80,11 +84,13 @@ class RecedingHorizon(SamplingShortest):
             raise ValueError(f"hessian: must be one of {', '.join(HESSIANS)} (got {hessian!r})")
         if max_iter < 1:
             raise ValueError(f"max_iter: must be an integer >= 1 (got {max_iter})")
+        if ensemble < 1:
+            raise ValueError(f"ensemble: must be an integer >= 1 (got {ensemble})")
         self.horizon, self.solver_name, self.hessian = horizon, solver, hessian
         self.centres, self.regularisation = centres, regularisation
         self.max_iter, self.penalty = max_iter, penalty
         self.warm_start, self.multistart, self.reenter_outside = warm_start, multistart, reenter
-        self.codegen, self.compression_seed = codegen, compression_seed
+        self.codegen, self.compression_seed, self.ensemble = codegen, compression_seed, ensemble
         self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
@@ -147,8 +153,10 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
-        self.plan_predictor = Predictor.compressed(self.model, self.centres,
-                                                   self.compression_seed, codegen=self.codegen)
+        self.plan_predictors = [
+            Predictor.compressed(self.model, self.centres, self.compression_seed + m,
+                                 codegen=self.codegen) for m in range(self.ensemble)]
+        self.plan_predictor = self.plan_predictors[0]  # the start guesses roll out through it
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
         self._build()
@@ -156,41 +164,51 @@ class RecedingHorizon(SamplingShortest):
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan
         self._duals: dict | None = None
 
-    def victim_step(self) -> ca.Function:
-        """The prediction model the plan is optimised through: ``(pose, vel, p_a) ->
-        (next_pose, next_vel)`` one sensor period ahead (the learned surrogate)."""
-        return self.plan_predictor.surrogate.step
+    def victim_steps(self) -> list[ca.Function]:
+        """The prediction models the plan is optimised through, one per ensemble member:
+        ``(pose, vel, p_a) -> (next_pose, next_vel)`` one sensor period ahead (the learned
+        surrogate)."""
+        return [p.surrogate.step for p in self.plan_predictors]
 
     def _build(self) -> None:
-        """Multiple shooting: the victim states ``X`` (6, N) are decision variables tied to the
-        surrogate by equality constraints, which keeps the problem far better conditioned than
-        rolling the victim out inside the cost (single shooting)."""
-        N, f = self.horizon, self.victim_step()
-        P, X = ca.SX.sym("P", 2, N), ca.SX.sym("X", 6, N)
+        """Multiple shooting: the victim states ``X`` (6 M, N), M rollouts of 6 rows, are
+        decision variables tied to the surrogates by equality constraints, which keeps the
+        problem far better conditioned than rolling the victim out inside the cost (single
+        shooting)."""
+        N, steps = self.horizon, self.victim_steps()
+        M = len(steps)
+        P, X = ca.SX.sym("P", 2, N), ca.SX.sym("X", 6 * M, N)
         par = ca.SX.sym("par", 10)  # see parameters()
         pa_now = par[6:8]
-        states = [par[:6]] + [X[:, j] for j in range(N)]
-        x = [st[:3] for st in states]
-        defects = [X[:, j] - ca.vertcat(*f(states[j][:3], states[j][3:], P[:, j]))
-                   for j in range(N)]
-        hard, soft = self.constraints(P, x, pa_now), self.soft_constraints(P, x, pa_now)
+        rollouts, defects = [], []  # per member: its poses x_0..x_N
+        for m, f in enumerate(steps):
+            states = [par[:6]] + [X[6 * m:6 * m + 6, j] for j in range(N)]
+            rollouts.append([st[:3] for st in states])
+            defects += [X[6 * m:6 * m + 6, j] - ca.vertcat(*f(states[j][:3], states[j][3:],
+                                                                P[:, j])) for j in range(N)]
+        hard = self.constraints(P, rollouts[0], pa_now)
+        soft = [c for x in rollouts for c in self.soft_constraints(P, x, pa_now)]
         S = ca.SX.sym("S", len(soft))  # slack of each soft constraint
         g = ca.vertcat(*[c[0] for c in hard], *[c[0] - S[i] for i, c in enumerate(soft)],
                        *defects)
-        zeros = np.zeros(6 * N)
+        zeros = np.zeros(6 * M * N)
         self._lbg = np.concatenate([[c[1] for c in hard + soft], zeros]).astype(float)
         self._ubg = np.concatenate([[c[2] for c in hard + soft], zeros]).astype(float)
         self._n_hard, self._n_soft = len(hard), len(soft)
         reg = self.regularisation * sum(ca.sumsqr(u) for u in self.moves(P, pa_now)) / (
             self.reach**2 * N)
-        J = self.cost(P, x, pa_now, par[8:10]) + reg + self.penalty * ca.sumsqr(S)
+        cost = sum(self.cost(P, x, pa_now, par[8:10]) for x in rollouts) / M
+        J = cost + reg + self.penalty * ca.sumsqr(S)
         self._soft = ca.Function("soft", [ca.vec(P), ca.vec(X), par],
                                  [ca.vertcat(*[c[0] for c in soft])])
-        pose, vel, rollout = par[:3], par[3:6], []  # the initial guess's states
-        for j in range(N):
-            pose, vel = f(pose, vel, P[:, j])
-            rollout.append(ca.vertcat(pose, vel))
-        self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.horzcat(*rollout))])
+        blocks = []  # the initial guess's states, laid out as X
+        for f in steps:
+            pose, vel, rollout = par[:3], par[3:6], []
+            for j in range(N):
+                pose, vel = f(pose, vel, P[:, j])
+                rollout.append(ca.vertcat(pose, vel))
+            blocks.append(ca.horzcat(*rollout))
+        self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.vertcat(*blocks))])
         nlp = {"x": ca.vertcat(ca.vec(P), ca.vec(X), S), "p": par, "f": J, "g": g}
         self._objective = ca.Function("objective", [nlp["x"], par], [J])
         self._maps: dict[tuple[str, int], ca.Function] = {}  # (function, k) -> its map over k
