@@ -196,6 +196,38 @@ def test_mpc_p2_path_weight_adds_the_predicted_path_length(dwa_learning):
     assert (n_soft[False], n_soft[True]) == (p.horizon, 3 * p.horizon)
 
 
+def test_ensemble_plans_through_the_mean_of_its_members(dwa_learning):
+    """With ensemble=2 the NLP holds one victim rollout per compression (k-means seeds 0 and
+    1): for one plan, each rollout is the one a single-surrogate planner with that compression
+    seed predicts, the objective (slack penalties aside) is the mean of theirs, and every
+    soft constraint is imposed on both rollouts."""
+    def objective_and_states(p, plan, par):
+        x0 = p._guess(plan[None], par)[0]
+        n_states = 6 * len(p.plan_predictors) * p.horizon
+        slacks = x0[2 * p.horizon + n_states:]
+        value = float(p._objective(x0, par)) - p.penalty * float(np.sum(slacks**2))
+        return value, x0[2 * p.horizon: 2 * p.horizon + n_states].reshape(p.horizon, -1)
+
+    ens = planner(dwa_learning, ensemble=2, codegen=False)
+    d = decision(ens)
+    par = ens.parameters(d.next_pose, d.next_vel, d.attacker)
+    plan = ens.initial_plan(d)
+    value, states = objective_and_states(ens, plan, par)
+    singles = [planner(dwa_learning, compression_seed=m, codegen=False) for m in (0, 1)]
+    results = [objective_and_states(p, plan, par) for p in singles]
+    assert value == pytest.approx(np.mean([r[0] for r in results]), rel=1e-12)
+    for m, (_, single_states) in enumerate(results):
+        np.testing.assert_allclose(states[:, 6 * m: 6 * m + 6], single_states, rtol=0,
+                                   atol=1e-12)
+    assert not np.allclose(results[0][1], results[1][1])  # two different surrogates
+    assert ens._n_soft == 2 * singles[0]._n_soft
+
+
+def test_ensemble_must_be_positive():
+    with pytest.raises(InputError, match=r"--ensemble: must be an integer >= 1 \(got 0\)"):
+        make_planner("mpc-p1", TRAP, ensemble=0)
+
+
 def test_mpc_p2_rejects_negative_weights():
     with pytest.raises(InputError, match=r"--move_weight, path_weight: must be >= 0"):
         make_planner("mpc-p2", TRAP, path_weight=-1.0)
