@@ -1,7 +1,8 @@
 """Per-step planning time of the attack planners, and of mpc-p1's problem in do-mpc, one process.
 
 1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners
-   compiled to C, their default, and in CasADi's interpreter, ``codegen=False``) attacks
+   compiled to C, their default, and in CasADi's interpreter, ``codegen=False``; mpc-p1 also
+   through an ensemble of three compressions, ``ensemble=3``) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
    planning time of every decision after the attack started (median, p95, ms; approach and
    attack steps), the number of decisions and the solver failures; then, for the optimisation
@@ -54,8 +55,10 @@ from mpcattack.world.simulator import Simulator  # noqa: E402
 
 # (label, planner, options): the MPC planners compiled (their default) and interpreted
 PLANNERS = (("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
+            ("mpc-p1 ensemble=3", "mpc-p1", {"ensemble": 3}),
             ("mpc-p2", "mpc-p2", {}), ("mpc-p2 interpreted", "mpc-p2", {"codegen": False}),
             ("scp-p1", "scp-p1", {}), ("sampling-shortest", "sampling-shortest", {}))
+REPLAYED = ("mpc-p1", "mpc-p1 interpreted")  # one problem, one closed loop: replayed vs do-mpc
 
 
 class RecordedSolver:
@@ -250,8 +253,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{p1.plan_predictor.surrogate.n_centres} kernel centres, max_iter {p1.max_iter}); "
           f"per state each contender in turn: mpc-p1's solver calls replayed with their "
           f"recorded start and duals, do-mpc's make_step")
+    replayed = {label: agent for label, agent in agents.items() if label in REPLAYED}
     contenders = {f"{label} nlpsol call": agent._solver.replay
-                  for label, agent in agents.items() if label.startswith("mpc-p1")}
+                  for label, agent in replayed.items()}
     try:
         import do_mpc  # noqa: PLC0415 - only this benchmark needs it
     except ImportError:
@@ -260,8 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         for compiled in (False, True):
             label = f"do-mpc {do_mpc.__version__} make_step" + (" compiled" * compiled)
             contenders[label] = do_mpc_stepper(do_mpc_controller(p1, compiled), calls)
-    n = min(len(agent._solver.calls) for label, agent in agents.items()
-            if label.startswith("mpc-p1"))  # the same closed loop: equal unless it diverged
+    n = min(len(agent._solver.calls)  # the same closed loop: equal unless it diverged
+            for agent in replayed.values())
     results = side_by_side(contenders, n)
     print(f"  {'contender':<34}{'median ms':>11}{'p95 ms':>9}{'not converged':>15}")
     for name, (t, failed) in results.items():
