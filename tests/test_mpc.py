@@ -229,8 +229,12 @@ def test_ensemble_must_be_positive():
 
 
 def test_mpc_p2_rejects_negative_weights():
-    with pytest.raises(InputError, match=r"--move_weight, path_weight: must be >= 0"):
+    with pytest.raises(InputError, match=r"--path_weight: must be >= 0 \(got -1.0\)"):
         make_planner("mpc-p2", TRAP, path_weight=-1.0)
+    with pytest.raises(InputError, match=r"--move_weight: must be >= 0 \(got -0.1\)"):
+        make_planner("mpc-p1", TRAP, move_weight=-0.1)
+    with pytest.raises(InputError, match=r"--move_smoothing: must be > 0 \(got 0\)"):
+        make_planner("mpc-p2", TRAP, move_smoothing=0)
 
 
 def test_mpc_p2_short_planned_moves_are_executed_as_exactly_zero(dwa_learning):

@@ -44,11 +44,14 @@ SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the
 class RecedingHorizon(SamplingShortest):
     """Base of the MPC planners; subclasses implement :meth:`constraints` and :meth:`cost`.
 
-    ``horizon`` N sensor periods; ``centres`` kernel centres per output of the compressed
-    surrogate (None: all); ``solver`` "ipopt" or "sqp"; ``hessian`` "exact" or
-    "limited-memory"; ``max_iter`` per solve; ``penalty`` the weight of the squared slacks of
-    the soft constraints (:meth:`soft_constraints`, dimensionless), so the problem is feasible
-    from wherever the attacker stands; ``regularisation`` of the squared moves;
+    ``horizon`` N sensor periods; ``move_weight`` the weight of :meth:`move_cost`, the sum of
+    the moves' smoothed norms per ``mu T~`` (an L1 cost on the moves; ``move_smoothing`` the
+    smoothing of the norm at zero, a share of ``mu T~``), which a subclass adds to its cost;
+    ``centres`` kernel centres per output of the compressed surrogate (None: all);
+    ``solver`` "ipopt" or "sqp"; ``hessian`` "exact" or "limited-memory"; ``max_iter`` per
+    solve; ``penalty`` the weight of the squared slacks of the soft constraints
+    (:meth:`soft_constraints`, dimensionless), so the problem is feasible from wherever the
+    attacker stands; ``regularisation`` of the squared moves;
     ``warm_start`` from the last plan and duals; ``multistart``: also roll out plans that
     head for a grid of offsets around the victim (:meth:`start_offsets`) and start the solver
     from the one the objective rates best; ``reenter``: an attacker outside the learned sector
@@ -71,6 +74,7 @@ class RecedingHorizon(SamplingShortest):
 
     def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
                  centres: int | None = 15, regularisation: float = 1e-2,
+                 move_weight: float = 0.0, move_smoothing: float = 1e-3,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,
@@ -84,10 +88,15 @@ class RecedingHorizon(SamplingShortest):
             raise ValueError(f"hessian: must be one of {', '.join(HESSIANS)} (got {hessian!r})")
         if max_iter < 1:
             raise ValueError(f"max_iter: must be an integer >= 1 (got {max_iter})")
+        if move_weight < 0:
+            raise ValueError(f"move_weight: must be >= 0 (got {move_weight})")
+        if not move_smoothing > 0:
+            raise ValueError(f"move_smoothing: must be > 0 (got {move_smoothing})")
         if ensemble < 1:
             raise ValueError(f"ensemble: must be an integer >= 1 (got {ensemble})")
         self.horizon, self.solver_name, self.hessian = horizon, solver, hessian
         self.centres, self.regularisation = centres, regularisation
+        self.move_weight, self.move_smoothing = move_weight, move_smoothing
         self.max_iter, self.penalty = max_iter, penalty
         self.warm_start, self.multistart, self.reenter_outside = warm_start, multistart, reenter
         self.codegen, self.compression_seed, self.ensemble = codegen, compression_seed, ensemble
@@ -141,6 +150,15 @@ class RecedingHorizon(SamplingShortest):
             out.append((ray_hi[0] * rel[1] - ray_hi[1] * rel[0], -ca.inf, 0.0))  # right of hi
             out.append((ray_lo[0] * rel[1] - ray_lo[1] * rel[0], 0.0, ca.inf))  # left of lo
         return out
+
+    def move_cost(self, P, pa_now) -> ca.SX | float:
+        """``move_weight`` times the sum of the moves' norms per ``mu T~``, each norm smoothed
+        at zero by ``move_smoothing mu T~`` (0 when the weight is 0)."""
+        if not self.move_weight:
+            return 0.0
+        eps = self.move_smoothing * self.reach
+        return self.move_weight * (sum(self.soft_norm(u, eps)
+                                       for u in self.moves(P, pa_now)) / self.reach)
 
     def path_length(self, x) -> ca.SX:
         """The victim's predicted path length over the horizon."""

@@ -25,7 +25,7 @@ class MPCP1(RecedingHorizon):
         return self.sector(P, x)
 
     def cost(self, P, x, pa_now, trap):
-        return self.path_length(x) + self.soft_norm(x[-1][:2] - trap)
+        return self.path_length(x) + self.soft_norm(x[-1][:2] - trap) + self.move_cost(P, pa_now)
 
 
 __all__ = ["MPCP1"]

@@ -36,12 +36,10 @@ class MPCP2(RecedingHorizon):
     def __init__(self, trap, seed: int = 0, move_weight: float = 0.01,
                  idle_tolerance: float = 0.5, path_weight: float = 1.0, sector: bool = True,
                  reenter: bool = True, **options) -> None:
-        super().__init__(trap, seed, reenter=reenter, **options)
-        if move_weight < 0 or path_weight < 0:
-            raise ValueError(f"move_weight, path_weight: must be >= 0 (got {move_weight}, "
-                             f"{path_weight})")
-        self.move_weight, self.idle_tolerance = move_weight, idle_tolerance
-        self.path_weight, self.use_sector = path_weight, sector
+        super().__init__(trap, seed, reenter=reenter, move_weight=move_weight, **options)
+        if path_weight < 0:
+            raise ValueError(f"path_weight: must be >= 0 (got {path_weight})")
+        self.idle_tolerance, self.path_weight, self.use_sector = idle_tolerance, path_weight, sector
 
     def on_reset(self) -> None:
         super().on_reset()
@@ -56,10 +54,8 @@ class MPCP2(RecedingHorizon):
         return self.distance_band(P, x, self.sc.attacker.safety_distance_max)
 
     def cost(self, P, x, pa_now, trap):
-        eps = 1e-3 * self.reach  # smoothing of the norm at zero
-        moves = sum(self.soft_norm(u, eps) for u in self.moves(P, pa_now)) / self.reach
         path = self.path_weight * self.path_length(x) if self.path_weight else 0.0
-        return self.move_weight * moves + path + self.soft_norm(x[-1][:2] - trap)
+        return self.move_cost(P, pa_now) + path + self.soft_norm(x[-1][:2] - trap)
 
     def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
         if np.hypot(*(plan[:, 0] - d.attacker)) < self.idle_tolerance * self.reach:
