@@ -10,14 +10,14 @@
    sampling planners' moves do not) and the time of those decisions alone (``attack_move``,
    start guesses included).
 2. do-mpc: the optimal-control problem of mpc-p1 (same surrogate with the same compressed
-   centres, horizon, cost, hard speed constraint, soft distance-band and sector constraints,
-   IPOPT with the same iteration limit) built in do-mpc and solved from the states mpc-p1
-   recorded at its solves (victim's predicted pose and velocity, attacker position), each from
-   do-mpc's own warm start of the previous solve; times of ``make_step`` against mpc-p1's solver
-   call on the same states, and the ratios of the medians; do-mpc as it comes and with its NLP
-   compiled (``MPC.compile_nlp``, same gcc flags). do-mpc is imported here only
-   (``pip install do-mpc``); without it the section is skipped. The first build of a compiled
-   problem takes tens of seconds (``build s``); later runs load it from the cache.
+   centres, horizon, cost with its move cost, hard speed constraint, soft distance-band and
+   sector constraints, IPOPT with the same iteration limit) built in do-mpc and solved from the
+   states mpc-p1 recorded at its solves (victim's predicted pose and velocity, attacker
+   position), each from do-mpc's own warm start of the previous solve; times of ``make_step``
+   against mpc-p1's solver call on the same states, and the ratios of the medians; do-mpc as it
+   comes and with its NLP compiled (``MPC.compile_nlp``, same gcc flags). do-mpc is imported
+   here only (``pip install do-mpc``); without it the section is skipped. The first build of a
+   compiled problem takes tens of seconds (``build s``); later runs load it from the cache.
 
     python benchmarks/bench_planners.py [--scenario paper-sim] [--victim dwa]
                                         [--model runs/models/sim-dwa.npz] [--trap 5 12] [--seed 0]
@@ -138,6 +138,9 @@ def do_mpc_controller(agent, compiled: bool):
     model.set_expression("speed", ca.sumsqr(u) / agent.reach**2)
     step_len = ca.sqrt(ca.sumsqr(pose_n[:2] - pose[:2]) + 1e-12)
     reg = agent.regularisation * ca.sumsqr(u) / (agent.reach**2 * N)
+    if agent.move_weight:  # RecedingHorizon.move_cost, per stage
+        eps = agent.move_smoothing * agent.reach
+        reg += agent.move_weight * ca.sqrt(ca.sumsqr(u) + eps**2) / agent.reach
     model.set_expression("stage", step_len + reg)
     model.set_expression("terminal",
                          ca.sqrt(ca.sumsqr(pose[:2] - ca.DM(agent.trap)) + 1e-12))
