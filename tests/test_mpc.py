@@ -228,6 +228,25 @@ def test_ensemble_must_be_positive():
         make_planner("mpc-p1", TRAP, ensemble=0)
 
 
+def test_move_cost_adds_the_smoothed_norms_of_the_moves(dwa_learning):
+    """mpc-p1's objective of one plan with move_weight w minus with 0 is w times the sum of
+    sqrt(||u_j||^2 + (s mu T~)^2) / (mu T~) over the plan's moves u_j, summed here by hand from
+    the attacker's position now."""
+    w, smoothing = 0.05, 0.1
+    values = {}
+    for weight in (0.0, w):
+        p = planner(dwa_learning, codegen=False, move_weight=weight, move_smoothing=smoothing)
+        d = decision(p)
+        par = p.parameters(d.next_pose, d.next_vel, d.attacker)
+        plan = p.initial_plan(d)
+        values[weight] = float(p._objective(p._guess(plan[None], par)[0], par))
+    moves = np.diff(np.column_stack([d.attacker, plan]), axis=1)
+    eps = smoothing * p.reach
+    by_hand = w * np.sum(np.sqrt(np.sum(moves**2, axis=0) + eps**2)) / p.reach
+    assert by_hand > 2 * w * smoothing * p.horizon  # the moves count, not just the smoothing
+    assert values[w] - values[0.0] == pytest.approx(by_hand, rel=1e-9)
+
+
 def test_mpc_p2_rejects_negative_weights():
     with pytest.raises(InputError, match=r"--path_weight: must be >= 0 \(got -1.0\)"):
         make_planner("mpc-p2", TRAP, path_weight=-1.0)
