@@ -104,7 +104,8 @@ class _LinearVictim:
 
 def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     """With a linear victim (heading fixed), mpc-p1's open-loop optimum is the solution of the
-    same problem posed by hand in cvxpy: path length + terminal distance + move regularisation,
+    same problem posed by hand in cvxpy: path length + terminal distance + move regularisation
+    (squares and the smoothed L1 move cost),
     the speed limit and the sector (a cone and two half-planes for a fixed heading). The soft
     constraints are made stiff (penalty 1e8) so that they act as the hand problem's hard ones;
     eta is inactive at the optimum (checked)."""
@@ -153,6 +154,8 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
         prev = P[:, j]
     path = sum(cp.norm(x[j + 1] - x[j]) for j in range(N))
     reg = p.regularisation * sum(cp.sum_squares(u) for u in moves) / (p.reach**2 * N)
+    eps = p.move_smoothing * p.reach  # the L1 move cost: sqrt(||u||^2 + eps^2) is a norm too
+    reg += p.move_weight * sum(cp.norm(cp.hstack([u, [eps]])) for u in moves) / p.reach
     hand = cp.Problem(cp.Minimize(path + cp.norm(x[-1] - np.asarray(TRAP)) + reg), cons)
     hand.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
     assert abs(float(sol["f"]) - hand.value) < 1e-6

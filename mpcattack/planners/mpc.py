@@ -74,7 +74,7 @@ class RecedingHorizon(SamplingShortest):
 
     def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
                  centres: int | None = 15, regularisation: float = 1e-2,
-                 move_weight: float = 0.0, move_smoothing: float = 1e-3,
+                 move_weight: float = 1e-2, move_smoothing: float = 1e-3,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,

@@ -6,8 +6,14 @@ feasible from wherever the attacker stands): (20d) ``eta^2 <= ||P_j - p_v,j||^2`
 inside the learned sector of the victim at that instant (``||P_j - p_v,j|| <= margin D^`` and on
 the inner side of both boundary rays, a linear condition given the victim's heading). Cost: the
 victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an admissible bound
-on the rest of its path, and a small regularisation of the moves. The entry-point wait of
-Algorithm 2 is kept.
+on the rest of its path, and a small regularisation of the moves: their squares, and the L1 move
+cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion, at most 0.1
+over a horizon against about 0.6 of predicted path). The entry-point wait of Algorithm 2 is kept.
+
+The L1 term is measured (docs/results/mpc.md, session 10): on paper-sim, lead 3, 50 seeds per
+trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Following the
+victim costs the attacker in proportion to its travel, so it lags a little and the push eases
+as the victim passes, instead of holding an overshoot of the trap direction from close by.
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 """``mpc-p2``: the hands-off attack P2 (eq. 27) as a receding-horizon NLP.
 
-Cost: the L0 norm of the moves relaxed to a sum of smoothed norms (maximum hands-off control),
-weighted by ``move_weight`` per ``mu T~`` of motion, plus ``||p^_v(N) - p_t||``, plus
-``path_weight`` times the victim's predicted path length over the horizon (mpc-p1's cost; a
-1 s horizon's terminal distance alone does not see that an idle attacker lets the victim turn
-back to its goal). A planned first move shorter than ``idle_tolerance`` (a share of mu T~) is
-executed as exactly zero: an idle step.
+Cost: the L0 norm of the moves relaxed to a sum of smoothed norms (maximum hands-off control:
+:meth:`RecedingHorizon.move_cost`, ``move_weight`` per ``mu T~`` of motion, default 0.01), plus
+``||p^_v(N) - p_t||``, plus ``path_weight`` times the victim's predicted path length over the
+horizon (mpc-p1's cost; a 1 s horizon's terminal distance alone does not see that an idle
+attacker lets the victim turn back to its goal). With the defaults this is mpc-p1's objective;
+what makes the attack hands-off is the execution: a planned first move shorter than
+``idle_tolerance`` (a share of mu T~) is executed as exactly zero, an idle step.
 
 Constraints per planned instant: (27b) ``||P_j - P_{j-1}||^2 <= (mu T~)^2``; clear of static
 obstacles; with ``sector=True`` (default) mpc-p1's soft sector constraints, which lie inside
@@ -33,10 +34,10 @@ from mpcattack.planners.mpc import RecedingHorizon
 class MPCP2(RecedingHorizon):
     name = "mpc-p2"
 
-    def __init__(self, trap, seed: int = 0, move_weight: float = 0.01,
-                 idle_tolerance: float = 0.5, path_weight: float = 1.0, sector: bool = True,
-                 reenter: bool = True, **options) -> None:
-        super().__init__(trap, seed, reenter=reenter, move_weight=move_weight, **options)
+    def __init__(self, trap, seed: int = 0, idle_tolerance: float = 0.5,
+                 path_weight: float = 1.0, sector: bool = True, reenter: bool = True,
+                 **options) -> None:
+        super().__init__(trap, seed, reenter=reenter, **options)
         if path_weight < 0:
             raise ValueError(f"path_weight: must be >= 0 (got {path_weight})")
         self.idle_tolerance, self.path_weight, self.use_sector = idle_tolerance, path_weight, sector
