@@ -9,11 +9,14 @@ victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an a
 on the rest of its path, and a small regularisation of the moves: their squares, and the L1 move
 cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion, at most 0.1
 over a horizon against about 0.6 of predicted path). The entry-point wait of Algorithm 2 is kept.
+IPOPT stops after ``max_iter`` 10 iterations (the other MPC planners: 15); with the move cost
+most solves use the whole budget, and a stopped iterate that meets the hard constraints is
+executed.
 
 The L1 term is measured (docs/results/mpc.md, session 10): on paper-sim, lead 3, 50 seeds per
-trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Following the
-victim costs the attacker in proportion to its travel, so it lags a little and the push eases
-as the victim passes, instead of holding an overshoot of the trap direction from close by.
+trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Each metre the
+attacker travels now costs, so it travels less (median 28.3 m against 31.8 m on (-10,15)) and
+drops out of the sector less often (2 re-entries a run against 15).
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ from mpcattack.planners.mpc import RecedingHorizon
 
 class MPCP1(RecedingHorizon):
     name = "mpc-p1"
+
+    def __init__(self, trap, seed: int = 0, max_iter: int = 10, **options) -> None:
+        super().__init__(trap, seed, max_iter=max_iter, **options)
 
     def constraints(self, P, x, pa_now):
         return self.common_constraints(P, x, pa_now)
