@@ -9,7 +9,7 @@ victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an a
 on the rest of its path, and a small regularisation of the moves: their squares, and the L1 move
 cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion, at most 0.1
 over a horizon against about 0.6 of predicted path). The entry-point wait of Algorithm 2 is kept.
-IPOPT stops after ``max_iter`` 10 iterations (the other MPC planners: 15); with the move cost
+IPOPT stops after ``max_iter`` 10 iterations (mpc-p2: 15); with the move cost
 most solves use the whole budget, and a stopped iterate that meets the hard constraints is
 executed.
 
