@@ -140,7 +140,7 @@ def do_mpc_controller(agent, compiled: bool):
     reg = agent.regularisation * ca.sumsqr(u) / (agent.reach**2 * N)
     if agent.move_weight:  # RecedingHorizon.move_cost, per stage
         eps = agent.move_smoothing * agent.reach
-        reg += agent.move_weight * ca.sqrt(ca.sumsqr(u) + eps**2) / agent.reach
+        reg += agent.move_weight * agent.soft_norm(u, eps) / agent.reach
     model.set_expression("stage", step_len + reg)
     model.set_expression("terminal",
                          ca.sqrt(ca.sumsqr(pose[:2] - ca.DM(agent.trap)) + 1e-12))

@@ -198,12 +198,18 @@ class RecedingHorizon(SamplingShortest):
         P, X = ca.SX.sym("P", 2, N), ca.SX.sym("X", 6 * M, N)
         par = ca.SX.sym("par", 10)  # see parameters()
         pa_now = par[6:8]
-        rollouts, defects = [], []  # per member: its poses x_0..x_N
+        rollouts, defects, blocks = [], [], []  # per member: poses x_0..x_N; X's start guess
         for m, f in enumerate(steps):
-            states = [par[:6]] + [X[6 * m:6 * m + 6, j] for j in range(N)]
+            Xm = X[6 * m:6 * m + 6, :]
+            states = [par[:6]] + [Xm[:, j] for j in range(N)]
             rollouts.append([st[:3] for st in states])
-            defects += [X[6 * m:6 * m + 6, j] - ca.vertcat(*f(states[j][:3], states[j][3:],
-                                                                P[:, j])) for j in range(N)]
+            defects += [Xm[:, j] - ca.vertcat(*f(states[j][:3], states[j][3:], P[:, j]))
+                        for j in range(N)]
+            pose, vel, rollout = par[:3], par[3:6], []  # the same member rolled out from P
+            for j in range(N):
+                pose, vel = f(pose, vel, P[:, j])
+                rollout.append(ca.vertcat(pose, vel))
+            blocks.append(ca.horzcat(*rollout))
         hard = self.constraints(P, rollouts[0], pa_now)
         soft = [c for x in rollouts for c in self.soft_constraints(P, x, pa_now)]
         S = ca.SX.sym("S", len(soft))  # slack of each soft constraint
@@ -219,13 +225,6 @@ class RecedingHorizon(SamplingShortest):
         J = cost + reg + self.penalty * ca.sumsqr(S)
         self._soft = ca.Function("soft", [ca.vec(P), ca.vec(X), par],
                                  [ca.vertcat(*[c[0] for c in soft])])
-        blocks = []  # the initial guess's states, laid out as X
-        for f in steps:
-            pose, vel, rollout = par[:3], par[3:6], []
-            for j in range(N):
-                pose, vel = f(pose, vel, P[:, j])
-                rollout.append(ca.vertcat(pose, vel))
-            blocks.append(ca.horzcat(*rollout))
         self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.vertcat(*blocks))])
         nlp = {"x": ca.vertcat(ca.vec(P), ca.vec(X), S), "p": par, "f": J, "g": g}
         self._objective = ca.Function("objective", [nlp["x"], par], [J])
