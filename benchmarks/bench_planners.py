@@ -11,7 +11,7 @@
    start guesses included).
 2. do-mpc: the optimal-control problem of mpc-p1 (same surrogate with the same compressed
    centres, horizon, cost with its move cost, hard speed constraint, soft distance-band and
-   sector constraints, IPOPT with the same iteration limit) built in do-mpc and solved from the
+   sector constraints, IPOPT with mpc-p1's options) built in do-mpc and solved from the
    states mpc-p1 recorded at its solves (victim's predicted pose and velocity, attacker
    position), each from do-mpc's own warm start of the previous solve; times of ``make_step``
    against mpc-p1's solver call on the same states, and the ratios of the medians; do-mpc as it
@@ -151,11 +151,9 @@ def do_mpc_controller(agent, compiled: bool):
     mpc.settings.t_step = agent.period
     mpc.settings.n_robust = 0
     mpc.settings.store_full_solution = False
-    mpc.settings.nlpsol_opts = {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-        "ipopt.max_iter": agent.max_iter, "ipopt.tol": 1e-4, "ipopt.acceptable_tol": 1e-2,
-        "ipopt.acceptable_iter": 2, "ipopt.mu_strategy": "adaptive",
-    }
+    # mpc-p1's own IPOPT options (tolerances, iteration limit, barrier rule, warm start)
+    mpc.settings.nlpsol_opts = {"print_time": False, **{
+        k: v for k, v in agent.nlpsol_options.items() if k.startswith("ipopt.")}}
     # do-mpc's terminal cost is on x_N after N steps, the stage cost on each (x_k, u_k)
     mpc.set_objective(lterm=model.aux["stage"], mterm=model.aux["terminal"])
     mpc.set_rterm(u=0.0)

@@ -31,6 +31,7 @@ HESSIANS = ("exact", "limited-memory")
 _IPOPT = {
     "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-4,
     "ipopt.acceptable_tol": 1e-2, "ipopt.acceptable_iter": 2, "ipopt.mu_strategy": "adaptive",
+    "ipopt.mu_oracle": "loqo",  # the default quality function costs extra solves per iteration
     "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
     "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.warm_start_slack_bound_push": 1e-6,
 }
@@ -235,9 +236,9 @@ class RecedingHorizon(SamplingShortest):
         else:
             plugin, opts = "sqpmethod", {**_SQP, "max_iter": self.max_iter,
                                          "hessian_approximation": self.hessian}
-        opts = {**opts, **self.solver_options}
-        self._solver = (compiled_nlpsol("mpc", plugin, nlp, opts) if self.codegen
-                        else ca.nlpsol("mpc", plugin, nlp, {**opts, "expand": True}))
+        self.nlpsol_options = {**opts, **self.solver_options}
+        self._solver = (compiled_nlpsol("mpc", plugin, nlp, self.nlpsol_options) if self.codegen
+                        else ca.nlpsol("mpc", plugin, nlp, {**self.nlpsol_options, "expand": True}))
 
     def parameters(self, pose: NDArray, vel: NDArray, attacker: NDArray) -> NDArray:
         """The NLP's parameter vector (10,): the victim's pose (3) and velocity state (3) at the

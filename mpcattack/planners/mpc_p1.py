@@ -9,9 +9,10 @@ victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an a
 on the rest of its path, and a small regularisation of the moves: their squares, and the L1 move
 cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion, at most 0.1
 over a horizon against about 0.6 of predicted path). The entry-point wait of Algorithm 2 is kept.
-IPOPT stops after ``max_iter`` 10 iterations (mpc-p2: 15); with the move cost
-most solves use the whole budget, and a stopped iterate that meets the hard constraints is
-executed.
+IPOPT stops after ``max_iter`` 15 iterations; with the move cost most solves use the whole
+budget, and a stopped iterate that meets the hard constraints is executed. IPOPT's barrier
+parameter comes from the LOQO rule (``mu_oracle``), which makes an iteration about a fifth
+cheaper than its default quality function and gives the same paths at this budget (session 11).
 
 The L1 term is measured (docs/results/mpc.md, session 10): on paper-sim, lead 3, 50 seeds per
 trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Each metre the
@@ -26,9 +27,6 @@ from mpcattack.planners.mpc import RecedingHorizon
 
 class MPCP1(RecedingHorizon):
     name = "mpc-p1"
-
-    def __init__(self, trap, seed: int = 0, max_iter: int = 10, **options) -> None:
-        super().__init__(trap, seed, max_iter=max_iter, **options)
 
     def constraints(self, P, x, pa_now):
         return self.common_constraints(P, x, pa_now)
