@@ -223,7 +223,7 @@ def test_theorem5_check_hand_values():
 def _instrument(agent):
     """Record, per control step, the planner's victim estimate after its step, the steps on
     which Algorithm 3 decided to stay still and the decision steps (sensor instants)."""
-    log = {"estimate": {}, "idle": [], "decisions": [], "still": []}
+    log = {"estimate": {}, "idle": [], "decisions": [], "still": [], "phase": {}}
     step = agent.step
 
     def recorded_step(observation):
@@ -231,6 +231,7 @@ def _instrument(agent):
         if observation.measurement is not None:
             log["decisions"].append(observation.step)
         log["estimate"][observation.step] = agent.tracker.estimate
+        log["phase"][observation.step] = agent.phase
         return command
 
     agent.step = recorded_step
@@ -431,15 +432,23 @@ def test_attack_starts_at_the_entry_point(request, paper_sim, planner):
     assert by_rule["r_d"] >= 1
 
 
+@pytest.fixture(scope="module")
+def shadow_runs(paper_sim, dwa_learning):
+    """sampling-shortest keeping pace with the victim before the attack (``shadow``)."""
+    return {s: _run(paper_sim, dwa_learning, "sampling-shortest", s, options={"shadow": True})
+            for s in SEEDS}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("planner", ["sampling-shortest", "sampling-handsoff"])
-def test_attacker_unseen_before_the_attack(runs, paper_sim, planner, dwa_learning):
-    """While it waits beside p_e the attacker stays out of the victim's true sector (the
-    victim perceives the attacker's centre in A_d), so up to a_s the victim drives exactly as
-    it does with no attacker at all (same sensor seed)."""
+@pytest.mark.parametrize("planner", ["sampling-shortest", "sampling-handsoff", "shadow"])
+def test_attacker_unseen_before_the_attack(request, paper_sim, planner):
+    """While it waits beside p_e (or shadows the victim) the attacker stays out of the
+    victim's true sector (the victim perceives the attacker's centre in A_d), so up to a_s the
+    victim drives exactly as it does with no attacker at all (same sensor seed)."""
     v = paper_sim.victim
     for seed in SEEDS:
-        result, agent = runs[(planner, seed)]
+        result, agent = (request.getfixturevalue("shadow_runs")[seed] if planner == "shadow"
+                         else request.getfixturevalue("runs")[(planner, seed)])
         traj, a_s = result.trajectory, agent.attack_start
         for k in range(a_s + 1):  # perception at step k uses the attacker at instant k
             pose = traj.victim_pose[k]
@@ -448,6 +457,43 @@ def test_attacker_unseen_before_the_attack(runs, paper_sim, planner, dwa_learnin
         alone = Simulator(paper_sim, make_victim("dwa"), seed=seed).run(a_s + 1)
         assert np.array_equal(alone.victim_pose[: a_s + 1], traj.victim_pose[: a_s + 1])
         assert np.array_equal(alone.observation[: a_s + 1], traj.observation[: a_s + 1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_shadow_starts_the_attack_close_to_eq21(runs, shadow_runs, paper_sim, seed):
+    """With ``shadow`` the attacker is ``D^ + eta`` from the victim when the attack starts, so
+    the move into the pre-attack position of eq. (21) is shorter than from the wait spot; the
+    attack starts at the same instant (the victim is the same up to a_s)."""
+    (result, agent), (_, waiting) = shadow_runs[seed], runs[("sampling-shortest", seed)]
+    a_s = agent.attack_start
+    assert a_s == waiting.attack_start
+    gap = np.hypot(*(result.trajectory.attacker_position[a_s]
+                     - result.trajectory.victim_pose[a_s, :2]))
+    assert paper_sim.victim.detection_radius < gap < agent.radius + agent.eta + 0.3
+
+    def approach(a):  # sensor instants from a_s until the attacker reaches eq. (21)
+        return sum(1 for k, phase in a.test_log["phase"].items()
+                   if k >= a_s and phase == "approach")
+
+    assert approach(agent) < approach(waiting)
+
+
+def test_shadow_target_is_out_of_reach_toward_eq21(paper_sim, dwa_learning):
+    """Before the attack the shadowing attacker heads for the point D^ + eta from the victim,
+    on the ray toward the victim's pre-attack position; without ``shadow``, the wait spot."""
+    knowledge = knowledge_from(dwa_learning.model, paper_sim)
+    pose = np.array([1.0, 1.5, 0.7])
+    for shadow in (False, True):
+        agent = make_planner("sampling-shortest", TRAP, shadow=shadow)
+        agent.reset(paper_sim, knowledge)
+        target = agent._waiting_target(pose)
+        if not shadow:
+            np.testing.assert_array_equal(target, agent.wait_spot)
+            continue
+        out, ray = target - pose[:2], agent._pre_attack(pose) - pose[:2]
+        assert np.hypot(*out) == pytest.approx(agent.radius + agent.eta, rel=1e-12)
+        assert float(out @ ray) > 0 and abs(out[0] * ray[1] - out[1] * ray[0]) < 1e-9
 
 
 @pytest.mark.slow

@@ -58,13 +58,17 @@ class AttackPlanner:
     name = "attack"
     start_rule = "entry"  # "entry": wait for p_e (Algorithm 2); "immediate": attack at once
 
-    def __init__(self, trap: ArrayLike, seed: int = 0, lead: float = 0.0) -> None:
+    def __init__(self, trap: ArrayLike, seed: int = 0, lead: float = 0.0,
+                 shadow: bool = False) -> None:
         """``lead``: how far before p_e along T_g the attack starts (length, >= 0; 0 is
-        Algorithm 2's entry point)."""
+        Algorithm 2's entry point); ``shadow``: before the attack, keep pace with the victim
+        ``D^ + eta`` from it on the bearing of its pre-attack position (out of its sector,
+        as the wait spot is), instead of waiting beside p_s; the attack starts by the same
+        rule, a short move from eq. (21)."""
         if not np.isfinite(lead) or lead < 0:
             raise ValueError(f"lead: must be a length >= 0 (got {lead})")
         self.trap = np.asarray(trap, dtype=float).reshape(2)
-        self.seed, self.lead = seed, float(lead)
+        self.seed, self.lead, self.shadow = seed, float(lead), bool(shadow)
 
     # ---- protocol -------------------------------------------------------------------------
     def reset(self, scenario: Scenario, knowledge: Knowledge) -> None:
@@ -127,7 +131,7 @@ class AttackPlanner:
             if self._entered(now.position):
                 self.phase, self.attack_start = "approach", observation.step
             else:
-                self.command = self.velocity_to(p_a, self.wait_spot)
+                self.command = self.velocity_to(p_a, self._waiting_target(now.pose))
                 return self.command
         tic = time.perf_counter()
         nxt_pose, nxt_vel = self.predictor.step(now.pose, now.vel, p_a)
@@ -189,6 +193,14 @@ class AttackPlanner:
             self.entry_rule = "passed p_e" if self.lead == 0 else "passed p_s"
             return True
         return False
+
+    def _waiting_target(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Where the attacker goes before the attack: the wait spot, or with ``shadow`` the
+        point ``D^ + eta`` out from the victim toward its pre-attack position."""
+        if not self.shadow:
+            return self.wait_spot
+        out = self._pre_attack(pose) - pose[:2]
+        return pose[:2] + (self.radius + self.eta) * out / max(float(np.hypot(*out)), 1e-12)
 
     def _pre_attack(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
         try:

@@ -67,7 +67,7 @@ class RecedingHorizon(SamplingShortest):
     many compressions at once (k-means seeds ``compression_seed`` and on), one victim rollout
     each, the cost averaged over them and the soft constraints imposed on every rollout, so
     the plan cannot lean on one compression's artefacts (1: a single surrogate);
-    ``solver_options`` extra nlpsol options; ``lead`` as
+    ``solver_options`` extra nlpsol options; ``lead`` and ``shadow`` as
     :class:`~mpcattack.planners.attack.AttackPlanner`'s.
     """
 
@@ -79,8 +79,9 @@ class RecedingHorizon(SamplingShortest):
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,
-                 solver_options: dict | None = None, lead: float = 0.0) -> None:
-        super().__init__(trap, seed, lead)
+                 solver_options: dict | None = None, lead: float = 0.0,
+                 shadow: bool = False) -> None:
+        super().__init__(trap, seed, lead, shadow)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
         if solver not in SOLVERS:

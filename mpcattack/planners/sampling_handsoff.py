@@ -34,8 +34,8 @@ class SamplingHandsOff(SamplingShortest):
     name = "sampling-handsoff"
 
     def __init__(self, trap, seed: int = 0, lead: float = 0.0,
-                 idle_rule: str = "algorithm3") -> None:
-        super().__init__(trap, seed, lead)
+                 idle_rule: str = "algorithm3", shadow: bool = False) -> None:
+        super().__init__(trap, seed, lead, shadow)
         if idle_rule not in IDLE_RULES:
             raise ValueError(f"idle_rule: must be one of {', '.join(IDLE_RULES)} "
                              f"(got {idle_rule!r})")

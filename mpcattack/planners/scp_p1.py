@@ -34,8 +34,9 @@ class SCPP1(SamplingShortest):
     name = "scp-p1"
 
     def __init__(self, trap, seed: int = 0, horizon: int = 10, iterations: int = 2,
-                 centres: int | None = 25, trust: float = 1.0, lead: float = 0.0) -> None:
-        super().__init__(trap, seed, lead)
+                 centres: int | None = 25, trust: float = 1.0, lead: float = 0.0,
+                 shadow: bool = False) -> None:
+        super().__init__(trap, seed, lead, shadow)
         if horizon < 1 or iterations < 1:
             raise ValueError(f"horizon, iterations: must be >= 1 (got {horizon}, {iterations})")
         self.horizon, self.n_iter, self.centres, self.trust = horizon, iterations, centres, trust
