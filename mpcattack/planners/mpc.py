@@ -68,7 +68,11 @@ class RecedingHorizon(SamplingShortest):
     each, the cost averaged over them and the soft constraints imposed on every rollout, so
     the plan cannot lean on one compression's artefacts (1: a single surrogate);
     ``solver_options`` extra nlpsol options; ``lead`` and ``shadow`` as
-    :class:`~mpcattack.planners.attack.AttackPlanner`'s.
+    :class:`~mpcattack.planners.attack.AttackPlanner`'s, but the MPC planners shadow the
+    victim before the attack by default (their start rule: on paper-sim's (5,12), lead 3, 50
+    seeds, it shortens mpc-p1's median path ratio from 1.333 to 1.247 and mpc-p2's from 1.333
+    to 1.246, both still 50/50; docs/results/mpc.md, session 11); ``shadow=False`` is
+    Algorithm 2's wait beside p_s.
     """
 
     name = "mpc"
@@ -80,7 +84,7 @@ class RecedingHorizon(SamplingShortest):
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,
                  solver_options: dict | None = None, lead: float = 0.0,
-                 shadow: bool = False) -> None:
+                 shadow: bool = True) -> None:
         super().__init__(trap, seed, lead, shadow)
         if horizon < 1:
             raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")

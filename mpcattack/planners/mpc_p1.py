@@ -8,7 +8,9 @@ the inner side of both boundary rays, a linear condition given the victim's head
 victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an admissible bound
 on the rest of its path, and a small regularisation of the moves: their squares, and the L1 move
 cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion, at most 0.1
-over a horizon against about 0.6 of predicted path). The entry-point wait of Algorithm 2 is kept.
+over a horizon against about 0.6 of predicted path). The attack starts by Algorithm 2's rule
+(the victim within r_d of p_s); before it the attacker shadows the victim out of its sector
+(``shadow``, the MPC planners' default) instead of waiting beside p_s.
 IPOPT stops after ``max_iter`` 15 iterations; with the move cost most solves use the whole
 budget, and a stopped iterate that meets the hard constraints is executed. IPOPT's barrier
 parameter comes from the LOQO rule (``mu_oracle``), which makes an iteration about a fifth
