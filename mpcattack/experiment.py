@@ -119,7 +119,7 @@ def run_attack(
     metrics.update(
         planner=label, victim=getattr(victim, "name", type(victim).__name__),
         trap=[float(t) for t in trap], seed=seed, oracle=bool(knowledge.oracle),
-        entry_rule=agent.entry_rule, reentries=agent.reentries,
+        entry_rule=agent.entry_rule, start_lead=agent.start_lead, reentries=agent.reentries,
         **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median")
            if hasattr(agent, k)},
     )

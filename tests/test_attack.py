@@ -17,6 +17,7 @@ from mpcattack.geometry import entry_point, in_detection_area
 from mpcattack.metrics import attack_metrics, theorem4_check, theorem5_check, turning_radii
 from mpcattack.planners import make_planner
 from mpcattack.scenarios import Obstacle, load_scenario
+from mpcattack.tracking import VictimEstimate
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
@@ -411,6 +412,7 @@ def test_attack_starts_at_the_entry_point(request, paper_sim, planner):
         np.testing.assert_allclose(agent.entry.position, entry)
         p_e = entry - lead * agent.track_dir  # p_s: p_e itself without lead
         np.testing.assert_allclose(agent.start_point, p_e)
+        assert agent.start_lead == lead and result.metrics["start_lead"] == lead
         if lead:  # the victim drives at v_max on T_g until then: 25 steps of 0.06 m earlier
             assert abs(a_s - (runs[("sampling-shortest", seed)][1].attack_start - 25)) <= 1
         est = agent.test_log["estimate"]
@@ -494,6 +496,74 @@ def test_shadow_target_is_out_of_reach_toward_eq21(paper_sim, dwa_learning):
         out, ray = target - pose[:2], agent._pre_attack(pose) - pose[:2]
         assert np.hypot(*out) == pytest.approx(agent.radius + agent.eta, rel=1e-12)
         assert float(out @ ray) > 0 and abs(out[0] * ray[1] - out[1] * ray[0]) < 1e-9
+
+
+def _waiting_agent(scenario, learned, trap, lead, shadow):
+    agent = make_planner("sampling-shortest", trap, lead=lead, shadow=shadow)
+    agent.reset(scenario, knowledge_from(learned.model, scenario))
+    return agent
+
+
+@pytest.mark.parametrize("shadow", [False, True])
+def test_start_moves_toward_p_e_as_far_as_the_attacker_can_wait(paper_sim, dwa_learning,
+                                                                  shadow):
+    """A victim on T_g, c = 3 m before p_e at v = 0.6 m/s; the attacker waiting (or
+    shadowing) for a victim at p_e. For p_s = p_e - L u the waiting position is L farther back
+    along T_g, so the attacker is there in time iff L / mu <= (c - L) / v: with lead 3 the start
+    moves to L* = c mu / (mu + v) = 2 m (on the r_d / 4 grid, from below)."""
+    agent = _waiting_agent(paper_sim, dwa_learning, TRAP, 3.0, shadow)
+    u, p_e, offset = agent.track_dir, agent.entry.position, agent.start_offset.copy()
+    heading = float(np.arctan2(u[1], u[0]))
+    c, v, mu = 3.0, 0.6, paper_sim.attacker.max_speed
+    now = VictimEstimate(np.array([*(p_e - c * u), heading]), np.array([v, 0.0, 0.0]))
+    expected = c * mu / (mu + v)
+    assert expected == pytest.approx(2.0)
+    agent._reachable_start(now, p_e + offset)
+    grid = 0.25 * paper_sim.attack.entry_threshold
+    assert expected - grid - 1e-9 <= agent.start_lead <= expected
+    np.testing.assert_allclose(agent.start_point, p_e - agent.start_lead * u)
+    np.testing.assert_allclose(agent.start_offset, offset, atol=1e-9)  # the same along T_g
+    if not shadow:
+        np.testing.assert_allclose(agent.wait_spot, agent.start_point + offset, atol=1e-9)
+
+
+def test_start_stays_when_the_attacker_is_waiting_or_the_victim_stands(paper_sim,
+                                                                       dwa_learning):
+    """An attacker already at the waiting position of p_s keeps the lead; a victim not yet
+    seen moving keeps it too, however far the attacker is; an attacker that cannot make even
+    p_e in time starts the attack at p_e, never after it."""
+    agent = _waiting_agent(paper_sim, dwa_learning, TRAP, 3.0, False)
+    u, p_e = agent.track_dir, agent.entry.position
+    heading = float(np.arctan2(u[1], u[0]))
+    moving = VictimEstimate(np.array([*(p_e - 4.0 * u), heading]), np.array([0.6, 0, 0]))
+    agent._reachable_start(moving, agent.wait_spot)
+    assert agent.start_lead == 3.0
+    far = p_e + 100.0 * agent.far
+    standing = VictimEstimate(moving.pose, np.zeros(3))
+    agent._reachable_start(standing, far)
+    assert agent.start_lead == 3.0
+    agent._reachable_start(moving, far)
+    assert agent.start_lead == 0.0
+    np.testing.assert_array_equal(agent.start_point, p_e)
+
+
+@pytest.mark.slow
+def test_lead_the_attacker_cannot_use_is_dropped(paper_sim, dwa_learning):
+    """Trap (-10, 15): p_e is 3.5 m from the victim's start and the attacker starts 11.6 m
+    from it, so it cannot be in position before p_e; with ``lead`` 3 the shadowing attacker's
+    run is the run without a lead, step for step (the attack starts at p_e by r_d)."""
+    trap = (-10.0, 15.0)
+    knowledge = knowledge_from(dwa_learning.model, paper_sim)
+    runs = {lead: run_attack(paper_sim, make_victim("dwa"), "sampling-shortest", knowledge, trap,
+                             planner_options={"lead": lead, "shadow": True}, max_steps=100)
+            for lead in (0.0, 3.0)}
+    with_lead, without = runs[3.0], runs[0.0]
+    assert with_lead.metrics["start_lead"] == 0.0 and without.metrics["start_lead"] == 0.0
+    assert with_lead.metrics["attack_start"] == without.metrics["attack_start"] > 50
+    assert with_lead.metrics["entry_rule"] == "r_d"
+    for name in ("victim_pose", "attacker_position"):
+        np.testing.assert_array_equal(getattr(with_lead.trajectory, name),
+                                      getattr(without.trajectory, name))
 
 
 @pytest.mark.slow

@@ -13,7 +13,9 @@ base class does the rest of Algorithm 2 around it:
    coming (and out of its reach: a victim farther back is farther away). p_s is the entry
    point p_e of Definition 1, or with ``lead`` > 0 the point that far before it along T_g (a
    victim that turns slowly under attack needs to start turning before p_e to reach a trap
-   close beside T_g; the paper's path ratio is still measured from a_s against d_te);
+   close beside T_g; the paper's path ratio is still measured from a_s against d_te). While it
+   waits, p_s moves toward p_e (never past it) when the attacker could not reach the
+   pre-attack position before the victim reaches p_s (``start_lead`` is the lead left);
 3. start the attack (a_s) when the estimated victim comes within r_d of p_s (Algorithm 2, line 6);
    a victim that misses the r_d disc (pushed off T_g, or T_g^ slightly off) starts the attack
    when its progress along T_g passes p_s, and ``entry_rule`` records which rule fired;
@@ -100,13 +102,7 @@ class AttackPlanner:
         left = np.array([-u[1], u[0]])
         self.track_dir = u
         self.far = -left if float((self.trap - self.start) @ left) > 0 else left
-        self.start_point = self.entry.position - self.lead * u  # p_s
-        # wait level with the pre-attack position for a victim at p_s, just out of its reach
-        heading = float(np.arctan2(u[1], u[0]))
-        pre = self._pre_attack(np.array([*self.start_point, heading])) - self.start_point
-        along = float(pre @ u)
-        side = np.sqrt(max((self.radius + self.eta) ** 2 - along**2, 0.0))
-        self.wait_spot = self.start_point + along * u + side * self.far
+        self._set_start(self.lead)
         self.command = np.zeros(2)
         self.phase = "wait" if self.start_rule == "entry" else "approach"
         self.attack_start: int | None = None if self.start_rule == "entry" else 0
@@ -128,6 +124,7 @@ class AttackPlanner:
             return self.command
         p_a = np.asarray(observation.attacker_position, dtype=float)
         if self.phase == "wait":
+            self._reachable_start(now, p_a)
             if self._entered(now.position):
                 self.phase, self.attack_start = "approach", observation.step
             else:
@@ -185,12 +182,48 @@ class AttackPlanner:
         return delta / dist * min(self.mu, dist / self.period)
 
     # ---- internals ------------------------------------------------------------------------
+    def _set_start(self, lead: float) -> None:
+        """p_s ``lead`` before p_e along T_g, and the wait spot: level with the pre-attack
+        position of a victim at p_s, just out of its reach, on the far side."""
+        u = self.track_dir
+        self.start_lead = float(lead)
+        self.start_point = self.entry.position - self.start_lead * u  # p_s
+        # eq. (21) for a victim at p_s heading along T_g, relative to it (the same all along T_g)
+        heading = float(np.arctan2(u[1], u[0]))
+        pre = self._pre_attack(np.array([*self.start_point, heading])) - self.start_point
+        along = float(pre @ u)
+        side = np.sqrt(max((self.radius + self.eta) ** 2 - along**2, 0.0))
+        self.wait_spot = self.start_point + along * u + side * self.far
+        # where the attacker waits (or shadows) for a victim at p_s, relative to p_s
+        self.start_offset = self._waiting_target(np.array([*self.start_point, heading])) - (
+            self.start_point)
+
+    def _reachable_start(self, now: VictimEstimate, p_a: NDArray[np.float64]) -> None:
+        """Move p_s toward p_e, never past it, to the farthest point before p_e (at most
+        ``lead``, on a grid of r_d / 4) where the attacker, at mu, can be waiting (or
+        shadowing) for the victim no later than the victim, at its estimated speed along T_g,
+        gets there. C_s is counted from a_s, so an attack started while the attacker is still
+        on its way only adds the victim's unperturbed drive to the path. Until the victim is
+        seen moving, p_s stays."""
+        speed = float(now.vel[0])
+        if self.start_lead == 0.0 or not speed > 0.0:
+            return
+        n = int(np.ceil(self.start_lead / (0.25 * self.sc.attack.entry_threshold))) + 1
+        leads = np.linspace(0.0, self.start_lead, n)
+        points = self.entry.position - leads[:, None] * self.track_dir
+        t_victim = (points - now.position) @ self.track_dir / speed
+        t_attacker = np.hypot(*(points + self.start_offset - p_a).T) / self.mu
+        ok = t_attacker <= t_victim
+        lead = float(leads[ok].max()) if ok.any() else 0.0
+        if lead < self.start_lead:
+            self._set_start(lead)
+
     def _entered(self, victim: NDArray[np.float64]) -> bool:
         if np.hypot(*(victim - self.start_point)) <= self.sc.attack.entry_threshold:
             self.entry_rule = "r_d"
             return True
         if float((victim - self.start_point) @ self.track_dir) >= 0.0:
-            self.entry_rule = "passed p_e" if self.lead == 0 else "passed p_s"
+            self.entry_rule = "passed p_e" if self.start_lead == 0 else "passed p_s"
             return True
         return False
 
