@@ -211,8 +211,9 @@ def _planner_options(args: argparse.Namespace) -> dict:
 def _attack_options(p: argparse.ArgumentParser) -> None:
     """The planner options ``attack`` and ``refine`` take (see :func:`_planner_options`)."""
     p.add_argument("--lead", type=_at_least(float, 0.0),
-                   help="start the attack this far before the entry point p_e along T_g "
-                        "(scenario length unit; default 0: Algorithm 2's entry point)")
+                   help="start the attack up to this far before the entry point p_e along "
+                        "T_g, less where the attacker could not be waiting in time (scenario "
+                        "length unit; default 0: Algorithm 2's entry point)")
     p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
     p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
     p.add_argument("--no-codegen", action="store_true",

@@ -62,8 +62,9 @@ class AttackPlanner:
 
     def __init__(self, trap: ArrayLike, seed: int = 0, lead: float = 0.0,
                  shadow: bool = False) -> None:
-        """``lead``: how far before p_e along T_g the attack starts (length, >= 0; 0 is
-        Algorithm 2's entry point); ``shadow``: before the attack, keep pace with the victim
+        """``lead``: how far before p_e along T_g the attack may start (length, >= 0; 0 is
+        Algorithm 2's entry point; less where the attacker cannot be waiting in time, see
+        :meth:`_reachable_start`); ``shadow``: before the attack, keep pace with the victim
         ``D^ + eta`` from it on the bearing of its pre-attack position (out of its sector,
         as the wait spot is), instead of waiting beside p_s; the attack starts by the same
         rule, a short move from eq. (21)."""
@@ -200,7 +201,7 @@ class AttackPlanner:
 
     def _reachable_start(self, now: VictimEstimate, p_a: NDArray[np.float64]) -> None:
         """Move p_s toward p_e, never past it, to the farthest point before p_e (at most
-        ``lead``, on a grid of r_d / 4) where the attacker, at mu, can be waiting (or
+        ``lead``, multiples of r_d / 4) where the attacker, at mu, can be waiting (or
         shadowing) for the victim no later than the victim, at its estimated speed along T_g,
         gets there. C_s is counted from a_s, so an attack started while the attacker is still
         on its way only adds the victim's unperturbed drive to the path. Until the victim is
@@ -208,8 +209,8 @@ class AttackPlanner:
         speed = float(now.vel[0])
         if self.start_lead == 0.0 or not speed > 0.0:
             return
-        n = int(np.ceil(self.start_lead / (0.25 * self.sc.attack.entry_threshold))) + 1
-        leads = np.linspace(0.0, self.start_lead, n)
+        grid = 0.25 * self.sc.attack.entry_threshold
+        leads = np.append(np.arange(0.0, self.start_lead, grid), self.start_lead)
         points = self.entry.position - leads[:, None] * self.track_dir
         t_victim = (points - now.position) @ self.track_dir / speed
         t_attacker = np.hypot(*(points + self.start_offset - p_a).T) / self.mu
