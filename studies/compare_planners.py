@@ -55,8 +55,8 @@ PAPER = {
 }
 # (Algorithm 2 planner, Algorithm 3 planner): Theorem 5 compares their horizons per seed.
 THEOREM5_PAIRS = [("sampling-shortest", "sampling-handsoff"), ("mpc-p1", "mpc-p2")]
-COLUMNS = ["attack_start", "horizon", "path_length", "ideal_path", "path_ratio", "active_steps",
-           "active_ratio", "active_ratio_floor", "plan_ms_median", "plan_ms_p95",
+COLUMNS = ["start_lead", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
+           "active_steps", "active_ratio", "active_ratio_floor", "plan_ms_median", "plan_ms_p95",
            "solver_failures", "eta_violations", "collisions", "reentries"]
 PAIRED = ["horizon", "path_length", "path_ratio", "active_steps", "active_ratio",
           "plan_ms_median"]
