@@ -48,27 +48,6 @@ def test_first_move_respects_mu_and_eta(dwa_learning, name):
         assert np.hypot(*(landed - d.next_pose[:2])) >= SC.attacker.safety_distance - 1e-6
 
 
-@pytest.mark.parametrize("name", ["mpc-p1", "mpc-p2"])
-def test_start_guesses_in_one_call_are_the_guesses_built_one_by_one(dwa_learning, name):
-    """``best_start``'s one compiled call gives the decision vectors and objectives that the
-    pursuit of each start offset, ``_guess`` and the objective give one by one."""
-    p = planner(dwa_learning, name)
-    d = decision(p)
-    par = p.parameters(d.next_pose, d.next_vel, d.attacker)
-    plan = p.initial_plan(d)
-    pursuits = p.plan_predictor.pursue_offsets(d.next_pose, d.next_vel, d.attacker,
-                                               p._offsets, p.horizon, p.reach)
-    expected = p._guess(np.stack([plan, *pursuits]), par)
-    costs = np.array([float(p._objective(x, par)) for x in expected])
-    assert len(expected) == 1 + len(p._offsets) == 19
-    guesses, got = p._starts(plan.T.ravel(), par, p._offsets.T)
-    np.testing.assert_allclose(np.asarray(guesses).T, expected, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(got).ravel(), costs, rtol=1e-12, atol=1e-12)
-    i, x0 = p.best_start(plan, par)
-    assert i == int(np.argmin(costs))
-    np.testing.assert_allclose(x0, expected[i], rtol=1e-12, atol=1e-12)
-
-
 def test_warm_start_cuts_iterations(dwa_learning):
     """The same decisions solved with and without the shifted previous solution: warm starts
     need fewer IPOPT iterations in total (counted, not timed)."""

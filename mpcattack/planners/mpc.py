@@ -185,7 +185,6 @@ class RecedingHorizon(SamplingShortest):
         self.solve_status: list[str] = []
         self._build()
         self._offsets = self.start_offsets()
-        self._starts = self._starts_function()
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan
         self._duals: dict | None = None
 
@@ -276,37 +275,12 @@ class RecedingHorizon(SamplingShortest):
         """The last plan one instant on, its final position held."""
         return np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
 
-    def best_start(self, plan: NDArray, par: NDArray) -> tuple[int, NDArray]:
-        """Index and decision vector of the start with the lowest objective: ``plan`` (2, N)
-        is index 0; with ``multistart`` the pursuits of :meth:`start_offsets` follow. One
-        call of :meth:`_starts_function` (the calls cost more than the arithmetic)."""
-        offsets = self._offsets if self.multistart else np.zeros((0, 2))
-        guesses, costs = self._starts(plan.T.ravel(), par, offsets.T)
-        i = int(np.argmin(np.asarray(costs).ravel()))
-        return i, np.asarray(guesses)[:, i]
-
-    def _starts_function(self) -> ca.Function:
-        """``(plan, par, offsets) -> (guesses, costs)``: the decision vectors (n_x, 1 + k) of
-        ``plan`` and of the k pursuits of ``offsets`` (2, k) through the start guesses'
-        surrogate, as :meth:`_guess` builds them, and their objectives (1, 1 + k)."""
-        N, k = self.horizon, len(self._offsets) if self.multistart else 0
-        plan, par = ca.SX.sym("plan", 2 * N), ca.SX.sym("par", 10)
-        offsets = ca.SX.sym("offsets", 2, k)
-        pursuit = self.plan_predictor._pursuit(N)
-        plans = [plan] + [ca.vec(pursuit(par[:3], par[3:6], par[6:8], offsets[:, i], self.reach))
-                          for i in range(k)]
-        n, m = self._n_hard, self._n_soft
-        lo, hi = ca.DM(self._lbg[n:n + m]), ca.DM(self._ubg[n:n + m])
-        guesses, costs = [], []
-        for p in plans:
-            states = self._rollout(p, par)
-            e = self._soft(p, states, par)
-            x = ca.vertcat(p, states, e - ca.fmin(ca.fmax(e, lo), hi))
-            guesses.append(x)
-            costs.append(self._objective(x, par))
-        f = ca.Function("starts", [plan, par, offsets],
-                        [ca.horzcat(*guesses), ca.horzcat(*costs)])
-        return compiled(f) if self.codegen else f
+    def best_start(self, plans: list[NDArray], par: NDArray) -> tuple[int, NDArray]:
+        """Index and decision vector of the plan (2, N) with the lowest objective."""
+        guesses = self._guess(np.stack(plans), par)
+        costs = np.asarray(self._mapped("objective", len(plans))(guesses.T, par)).ravel()
+        i = int(np.argmin(costs))
+        return i, guesses[i]
 
     def _guess(self, plans: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
         """Decision vectors (k, n_x) for ``plans`` (k, 2, N): each plan, its victim rollout
@@ -326,12 +300,15 @@ class RecedingHorizon(SamplingShortest):
         if self._plan is not None and np.hypot(*(self._plan[:, 1] - d.attacker)) > self.reach:
             self._plan = None  # the attacker did not follow the plan: start afresh
         if self._plan is None or not self.warm_start:
-            plan, lam = self.initial_plan(d), {}
+            plans, lam = [self.initial_plan(d)], {}
         else:
-            plan = self._shifted()
+            plans = [self._shifted()]
             lam = self._duals or {}
-        # a local solver keeps to its start: with multistart, offer it other sides too
-        i, x0 = self.best_start(plan, par)
+        if self.multistart:  # a local solver keeps to its start: offer it other sides too
+            plans += list(self.plan_predictor.pursue_offsets(
+                d.next_pose, d.next_vel, d.attacker, self._offsets, self.horizon,
+                self.reach))
+        i, x0 = self.best_start(plans, par)
         if i:
             lam = {}
         sol = self._solver(x0=x0, p=par, lbg=self._lbg, ubg=self._ubg, **lam)
