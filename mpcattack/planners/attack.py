@@ -14,8 +14,8 @@ base class does the rest of Algorithm 2 around it:
    point p_e of Definition 1, or with ``lead`` > 0 the point that far before it along T_g (a
    victim that turns slowly under attack needs to start turning before p_e to reach a trap
    close beside T_g; the paper's path ratio is still measured from a_s against d_te). While it
-   waits, p_s moves toward p_e (never past it) when the attacker could not reach the
-   pre-attack position before the victim reaches p_s (``start_lead`` is the lead left);
+   waits, p_s moves toward p_e (never past it) when the attacker could not be at its waiting
+   (or shadow) position for p_s before the victim reaches p_s (``start_lead`` is the lead left);
 3. start the attack (a_s) when the estimated victim comes within r_d of p_s (Algorithm 2, line 6);
    a victim that misses the r_d disc (pushed off T_g, or T_g^ slightly off) starts the attack
    when its progress along T_g passes p_s, and ``entry_rule`` records which rule fired;
@@ -190,14 +190,13 @@ class AttackPlanner:
         self.start_lead = float(lead)
         self.start_point = self.entry.position - self.start_lead * u  # p_s
         # eq. (21) for a victim at p_s heading along T_g, relative to it (the same all along T_g)
-        heading = float(np.arctan2(u[1], u[0]))
-        pre = self._pre_attack(np.array([*self.start_point, heading])) - self.start_point
+        pose = np.array([*self.start_point, np.arctan2(u[1], u[0])])
+        pre = self._pre_attack(pose) - self.start_point
         along = float(pre @ u)
         side = np.sqrt(max((self.radius + self.eta) ** 2 - along**2, 0.0))
         self.wait_spot = self.start_point + along * u + side * self.far
         # where the attacker waits (or shadows) for a victim at p_s, relative to p_s
-        self.start_offset = self._waiting_target(np.array([*self.start_point, heading])) - (
-            self.start_point)
+        self.start_offset = self._waiting_target(pose) - self.start_point
 
     def _reachable_start(self, now: VictimEstimate, p_a: NDArray[np.float64]) -> None:
         """Move p_s toward p_e, never past it, to the farthest point before p_e (at most
