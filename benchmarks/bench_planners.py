@@ -1,8 +1,9 @@
 """Per-step planning time of the attack planners, and of mpc-p1's problem in do-mpc, one process.
 
 1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners
-   compiled to C, their default, and in CasADi's interpreter, ``codegen=False``; mpc-p1 also
-   through an ensemble of three compressions, ``ensemble=3``) attacks
+   with FATROP compiled to C, their default, and in CasADi's interpreter, ``codegen=False``;
+   mpc-p1 also with IPOPT, ``solver=ipopt``, and through an ensemble of three compressions,
+   ``ensemble=3``) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
    planning time of every decision after the attack started (median, p95, ms; approach and
    attack steps), the number of decisions and the solver failures; then, for the optimisation
@@ -11,11 +12,14 @@
    start guesses included).
 2. do-mpc: the optimal-control problem of mpc-p1 (same surrogate with the same compressed
    centres, horizon, cost with its move cost, hard speed constraint, soft distance-band and
-   sector constraints, IPOPT with mpc-p1's options) built in do-mpc and solved from the
-   states mpc-p1 recorded at its solves (victim's predicted pose and velocity, attacker
-   position), each from do-mpc's own warm start of the previous solve; times of ``make_step``
-   against mpc-p1's solver call on the same states, and the ratios of the medians; do-mpc as it
-   comes and with its NLP compiled (``MPC.compile_nlp``, same gcc flags). do-mpc is imported
+   sector constraints, IPOPT with the options mpc-p1 uses with ``solver=ipopt``) built in
+   do-mpc and solved from the states mpc-p1 recorded at its solves (victim's predicted pose
+   and velocity, attacker position), each from do-mpc's own warm start of the previous solve;
+   times of ``make_step`` against mpc-p1's solver call on the same states (replayed with its
+   recorded start), and the ratios of the medians; also mpc-p1's problem as posed for IPOPT
+   (``solver=ipopt``) solved from the same recorded starts (without duals: those are
+   FATROP's); do-mpc as it comes and with its
+   NLP compiled (``MPC.compile_nlp``, same gcc flags). do-mpc is imported
    here only (``pip install do-mpc``); without it the section is skipped. The first build of a
    compiled problem takes tens of seconds (``build s``); later runs load it from the cache.
 
@@ -48,13 +52,14 @@ from mpcattack.codegen import FLAGS, CodegenError  # noqa: E402
 from mpcattack.experiment import knowledge_from  # noqa: E402
 from mpcattack.learning.model import AvoidanceModel  # noqa: E402
 from mpcattack.planners import make_planner  # noqa: E402
-from mpcattack.planners.mpc import SECTOR_MARGIN  # noqa: E402
+from mpcattack.planners.mpc import SECTOR_MARGIN, nlpsol_options  # noqa: E402
 from mpcattack.scenarios import load_scenario  # noqa: E402
 from mpcattack.victims import make_victim  # noqa: E402
 from mpcattack.world.simulator import Simulator  # noqa: E402
 
 # (label, planner, options): the MPC planners compiled (their default) and interpreted
 PLANNERS = (("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
+            ("mpc-p1 ipopt", "mpc-p1", {"solver": "ipopt"}),
             ("mpc-p1 ensemble=3", "mpc-p1", {"ensemble": 3}),
             ("mpc-p2", "mpc-p2", {}), ("mpc-p2 interpreted", "mpc-p2", {"codegen": False}),
             ("scp-p1", "scp-p1", {}), ("sampling-shortest", "sampling-shortest", {}))
@@ -76,6 +81,14 @@ class RecordedSolver:
         """Solve call i again with its recorded arguments; True if it converged."""
         self.solver(**self.calls[i])
         return bool(self.solver.stats()["success"])
+
+    def replayer(self, solver):
+        """``replay(i)`` through another solver of the same NLP, from call i's start (no
+        duals)."""
+        def replay(i: int) -> bool:
+            solver(**{k: v for k, v in self.calls[i].items() if not k.startswith("lam")})
+            return bool(solver.stats()["success"])
+        return replay
 
     def stats(self):
         return self.solver.stats()
@@ -151,9 +164,9 @@ def do_mpc_controller(agent, compiled: bool):
     mpc.settings.t_step = agent.period
     mpc.settings.n_robust = 0
     mpc.settings.store_full_solution = False
-    # mpc-p1's own IPOPT options (tolerances, iteration limit, barrier rule, warm start)
-    mpc.settings.nlpsol_opts = {"print_time": False, **{
-        k: v for k, v in agent.nlpsol_options.items() if k.startswith("ipopt.")}}
+    # mpc-p1's IPOPT options (tolerances, iteration limit, barrier rule, warm start)
+    mpc.settings.nlpsol_opts = {"print_time": False,
+                                **nlpsol_options("ipopt", agent.max_iter, agent.hessian)[1]}
     # do-mpc's terminal cost is on x_N after N steps, the stage cost on each (x_k, u_k)
     mpc.set_objective(lterm=model.aux["stage"], mterm=model.aux["terminal"])
     mpc.set_rterm(u=0.0)
@@ -257,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     replayed = {label: agent for label, agent in agents.items() if label in REPLAYED}
     contenders = {f"{label} nlpsol call": agent._solver.replay
                   for label, agent in replayed.items()}
+    if "mpc-p1 ipopt" in agents and p1 is agents.get("mpc-p1"):
+        contenders["mpc-p1 ipopt, same starts"] = p1._solver.replayer(
+            agents["mpc-p1 ipopt"]._solver.solver)
     try:
         import do_mpc  # noqa: PLC0415 - only this benchmark needs it
     except ImportError:

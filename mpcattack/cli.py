@@ -215,7 +215,7 @@ def _attack_options(p: argparse.ArgumentParser) -> None:
                         "T_g, less where the attacker could not be waiting in time (scenario "
                         "length unit; default 0: Algorithm 2's entry point)")
     p.add_argument("--horizon", type=_at_least(int, 1), help="MPC horizon N (mpc-*, scp-p1)")
-    p.add_argument("--solver", help="MPC solver: ipopt, sqp (mpc-*)")
+    p.add_argument("--solver", help="MPC solver: fatrop (default), ipopt, sqp (mpc-*)")
     p.add_argument("--no-codegen", action="store_true",
                    help="solve in CasADi's interpreter, not through the NLP compiled to C with "
                         "gcc (built once per model, then cached) (mpc-*)")

@@ -49,11 +49,13 @@ def test_first_move_respects_mu_and_eta(dwa_learning, name):
 
 
 def test_warm_start_cuts_iterations(dwa_learning):
-    """The same decisions solved with and without the shifted previous solution: warm starts
-    need fewer IPOPT iterations in total (counted, not timed)."""
+    """The same decisions solved with and without the shifted previous solution and its duals:
+    warm starts need fewer IPOPT iterations in total (counted, not timed). FATROP takes a
+    primal start only, and from the shifted plan it needs more iterations, not fewer
+    (docs/results/mpc.md, session 13)."""
     totals = {}
     for warm in (True, False):
-        p = planner(dwa_learning, max_iter=100, warm_start=warm)
+        p = planner(dwa_learning, max_iter=100, warm_start=warm, solver="ipopt")
         d = decision(p)
         for k in range(8):
             u = p.attack_move(d)
@@ -102,7 +104,10 @@ class _LinearVictim:
     K = np.array([[0.05, 0.01], [-0.01, 0.04]])
 
 
-def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
+@pytest.mark.parametrize("solver, tight", [("fatrop", {"fatrop.tol": 1e-10}),
+                                           ("ipopt", {"ipopt.tol": 1e-10,
+                                                      "ipopt.acceptable_iter": 1000})])
+def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning, solver, tight):
     """With a linear victim (heading fixed), mpc-p1's open-loop optimum is the solution of the
     same problem posed by hand in cvxpy: path length + terminal distance + move regularisation
     (squares and the smoothed L1 move cost),
@@ -125,8 +130,7 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
             return [ca.Function("lin", [pose, vel, pa], [nxt, vel])]
 
     N = 6
-    tight = {"ipopt.tol": 1e-10, "ipopt.acceptable_iter": 1000}
-    p = LinearMPC(TRAP, horizon=N, max_iter=500, centres=None, penalty=1e8,
+    p = LinearMPC(TRAP, horizon=N, max_iter=500, centres=None, penalty=1e8, solver=solver,
                   solver_options=tight)
     p.reset(SC, knowledge_from(dwa_learning.model))
     pose0, vel0 = np.array([8.5, 8.5, np.pi / 4]), np.array([0.6, 0.0, 0.0])
@@ -136,7 +140,7 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning):
     plan0 = np.tile(pa0[:, None], (1, N))
     sol = p._solver(x0=p._guess(plan0[None], par)[0], p=par, lbg=p._lbg, ubg=p._ubg)
     assert p._solver.stats()["success"]
-    plan = np.asarray(sol["x"]).ravel()[: 2 * N].reshape(N, 2).T
+    plan = p.split(sol["x"])[0]
 
     P = cp.Variable((2, N))
     x, prev, moves, cons = [pose0[:2]], pa0, [], []
@@ -187,12 +191,12 @@ def test_mpc_p2_path_weight_adds_the_predicted_path_length(dwa_learning):
         d = decision(p)
         par = p.parameters(d.next_pose, d.next_vel, d.attacker)
         plan = p.initial_plan(d)
-        x0 = p._guess(plan[None], par)
-        costs[weight] = float(p._objective(x0[0], par)) - p.penalty * float(
-            np.sum(x0[0, 2 * p.horizon + 6 * p.horizon:] ** 2))  # slack penalties aside
+        x0 = p._guess(plan[None], par)[0]
+        _, states, slacks = p.split(x0)
+        costs[weight] = float(p._objective(x0, par)) - p.penalty * float(
+            np.sum(slacks**2))  # slack penalties aside
         n_soft[sector] = p._n_soft
-        states = x0[0, 2 * p.horizon: 8 * p.horizon].reshape(p.horizon, 6)
-        track = np.vstack([d.next_pose[:2], states[:, :2]])
+        track = np.vstack([d.next_pose[:2], states[:2].T])
     eps = 1e-6  # RecedingHorizon.soft_norm's smoothing
     length = np.sum(np.sqrt(np.sum(np.diff(track, axis=0) ** 2, axis=1) + eps**2))
     assert costs[1.0] - costs[0.0] == pytest.approx(length, rel=1e-9)
@@ -206,10 +210,9 @@ def test_ensemble_plans_through_the_mean_of_its_members(dwa_learning):
     soft constraint is imposed on both rollouts."""
     def objective_and_states(p, plan, par):
         x0 = p._guess(plan[None], par)[0]
-        n_states = 6 * len(p.plan_predictors) * p.horizon
-        slacks = x0[2 * p.horizon + n_states:]
+        _, states, slacks = p.split(x0)
         value = float(p._objective(x0, par)) - p.penalty * float(np.sum(slacks**2))
-        return value, x0[2 * p.horizon: 2 * p.horizon + n_states].reshape(p.horizon, -1)
+        return value, states.T
 
     ens = planner(dwa_learning, ensemble=2, codegen=False)
     d = decision(ens)

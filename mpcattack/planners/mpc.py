@@ -1,33 +1,46 @@
 """Receding-horizon attack through the learned surrogate: the machinery of ``mpc-p1``/``mpc-p2``.
 
-At each decision the attacker plans its positions ``P_1..P_N`` at the next N sensor instants.
-The victim follows the CasADi surrogate from its predicted state at the next instant
+At each decision the attacker plans its positions ``P_0..P_{N-1}`` at the next N sensor
+instants. The victim follows the CasADi surrogate from its predicted state at the next instant
 (``Decision.next_pose``, the reaction to where the attacker is now): ``x_0`` is that state and
-``x_{j+1} = f^(x_j, P_{j+1})``, imposed as equality constraints on victim-state variables
-(multiple shooting). A subclass states its constraints and cost on ``(P, x)``; this class
-builds the NLP once per run (SX graph, ``expand=True``), solves it with
-IPOPT or CasADi's SQP method, warm-starts each solve from the last plan shifted by one
-instant (primal and dual), and executes the first move.
+``x_{j+1} = f^(x_j, P_j)``. The NLP is an optimal-control problem in stages, as do-mpc or
+acados pose one: stage j's state is the victim's ``x_j`` (one per ensemble member) and the
+attacker's previous position ``P_{j-1}``, its control ``P_j`` and the slacks of that stage's
+soft constraints; the dynamics are equality constraints (multiple shooting). A subclass states
+its terms per stage (:class:`Stage`: :meth:`RecedingHorizon.stage_cost`, the hard and soft
+stage constraints) and at the end (:meth:`RecedingHorizon.terminal_cost`). Each stage's terms
+involve only its own state and control, so the Lagrangian's Hessian is block diagonal and the
+KKT system is banded: FATROP (the default solver) factorises it by a Riccati recursion, and
+IPOPT or CasADi's SQP method solve the same NLP as a general sparse one. The problem is built
+once per run (SX graph, compiled to C by default), warm-started from the last plan shifted by
+one instant (and IPOPT's duals), and its first move executed.
 
 A failed solve never stops the run: the attacker follows the previous plan shifted, or, with
 none left, takes Algorithm 2's sampled move; each such decision counts in ``solver_failures``.
 The surrogate is compressed to ``centres`` kernel centres per output by default (the size of
-the expansion is nearly all of the solve time); ``centres=None`` keeps every support vector.
+the expansion is nearly all of the function evaluations); ``centres=None`` keeps every support
+vector.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.codegen import compiled, compiled_nlpsol
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SamplingShortest
 
-SOLVERS = ("ipopt", "sqp")
+SOLVERS = ("fatrop", "ipopt", "sqp")
 HESSIANS = ("exact", "limited-memory")
+# FATROP's barrier starts low (mu_init): the start, the shifted plan, is near the solution
+# (docs/results/mpc.md, session 13)
+_FATROP = {"print_time": False, "structure_detection": "auto", "fatrop.print_level": 0,
+           "fatrop.tol": 1e-4, "fatrop.mu_init": 1e-4}
 _IPOPT = {
     "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-4,
     "ipopt.acceptable_tol": 1e-2, "ipopt.acceptable_iter": 2, "ipopt.mu_strategy": "adaptive",
@@ -42,25 +55,60 @@ FEASIBILITY_TOL = 0.2  # of the scaled hard constraints: a stopped iterate is us
 SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the half-angles
 
 
-class RecedingHorizon(SamplingShortest):
-    """Base of the MPC planners; subclasses implement :meth:`constraints` and :meth:`cost`.
+def nlpsol_options(solver: str, max_iter: int, hessian: str = "exact") -> tuple[str, dict]:
+    """The CasADi nlpsol plugin of ``solver`` (one of ``SOLVERS``) and the MPC planners'
+    options for it, ``max_iter`` iterations per solve."""
+    if solver == "fatrop":
+        return "fatrop", {**_FATROP, "fatrop.max_iter": max_iter}
+    if solver == "ipopt":
+        return "ipopt", {**_IPOPT, "ipopt.max_iter": max_iter,
+                         "ipopt.hessian_approximation": hessian}
+    return "sqpmethod", {**_SQP, "max_iter": max_iter, "hessian_approximation": hessian}
 
-    ``horizon`` N sensor periods; ``move_weight`` the weight of :meth:`move_cost`, the sum of
-    the moves' smoothed norms per ``mu T~`` (an L1 cost on the moves; ``move_smoothing`` the
+
+@dataclass(frozen=True)
+class Stage:
+    """Planned instant ``index`` of one victim rollout, as CasADi SX expressions.
+
+    ``position`` (2,) the attacker's planned position P_j; ``previous`` (2,) its position one
+    sensor period before (the attacker now, for j = 0); ``victim`` (3,) the victim's predicted
+    pose x_j, which P_j faces; ``victim_next`` (3,) the pose the surrogate predicts from them,
+    x_{j+1} = f^(x_j, P_j).
+    """
+
+    index: int
+    position: ca.SX
+    previous: ca.SX
+    victim: ca.SX
+    victim_next: ca.SX
+
+    @property
+    def move(self) -> ca.SX:
+        """The attacker's displacement over the period (2,)."""
+        return self.position - self.previous
+
+
+class RecedingHorizon(SamplingShortest):
+    """Base of the MPC planners; subclasses implement :meth:`stage_cost` and
+    :meth:`stage_soft_constraints` (and may extend :meth:`stage_constraints` and
+    :meth:`terminal_cost`).
+
+    ``horizon`` N sensor periods; ``move_weight`` the weight of :meth:`move_cost`, the smoothed
+    norm of a stage's move per ``mu T~`` (an L1 cost on the moves; ``move_smoothing`` the
     smoothing of the norm at zero, a share of ``mu T~``), which a subclass adds to its cost;
     ``centres`` kernel centres per output of the compressed surrogate (None: all);
-    ``solver`` "ipopt" or "sqp"; ``hessian`` "exact" or "limited-memory"; ``max_iter`` per
-    solve; ``penalty`` the weight of the squared slacks of the soft constraints
-    (:meth:`soft_constraints`, dimensionless), so the problem is feasible from wherever the
-    attacker stands; ``regularisation`` of the squared moves;
-    ``warm_start`` from the last plan and duals; ``multistart``: also roll out plans that
-    head for a grid of offsets around the victim (:meth:`start_offsets`) and start the solver
-    from the one the objective rates best; ``reenter``: an attacker outside the learned sector
-    heads back to the pre-attack position (eq. 21), as Algorithm 2 does, instead of solving
-    (from behind a victim the catch-up takes longer than the horizon, so every plan scores
-    the same and the solver's attacker trails the victim); ``codegen``: solve through the
-    problem compiled to C (:mod:`mpcattack.codegen`: built once per learned model and options,
-    about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
+    ``solver`` "fatrop", "ipopt" or "sqp"; ``hessian`` "exact" or (IPOPT and SQP only)
+    "limited-memory"; ``max_iter`` per solve; ``penalty`` the weight of the squared slacks of
+    the soft constraints (:meth:`stage_soft_constraints`, dimensionless), so the problem is
+    feasible from wherever the attacker stands; ``regularisation`` of the squared moves;
+    ``warm_start`` from the last plan (and IPOPT's duals); ``multistart``: also roll out plans
+    that head for a grid of offsets around the victim (:meth:`start_offsets`) and start the
+    solver from the one the objective rates best; ``reenter``: an attacker outside the learned
+    sector heads back to the pre-attack position (eq. 21), as Algorithm 2 does, instead of
+    solving (from behind a victim the catch-up takes longer than the horizon, so every plan
+    scores the same and the solver's attacker trails the victim); ``codegen``: solve through
+    the problem compiled to C (:mod:`mpcattack.codegen`: built once per learned model and
+    options, about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
     interpreter, the same numbers about 1.4x slower; ``compression_seed`` the k-means seed of
     the compressed surrogate (not the run's seed: the planning model depends on the learned
     model only, so one compiled problem serves every run); ``ensemble``: plan through that
@@ -77,7 +125,7 @@ class RecedingHorizon(SamplingShortest):
 
     name = "mpc"
 
-    def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "ipopt",
+    def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "fatrop",
                  centres: int | None = 15, regularisation: float = 1e-2,
                  move_weight: float = 1e-2, move_smoothing: float = 1e-3,
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
@@ -92,6 +140,8 @@ class RecedingHorizon(SamplingShortest):
             raise ValueError(f"solver: must be one of {', '.join(SOLVERS)} (got {solver!r})")
         if hessian not in HESSIANS:
             raise ValueError(f"hessian: must be one of {', '.join(HESSIANS)} (got {hessian!r})")
+        if solver == "fatrop" and hessian != "exact":
+            raise ValueError(f"hessian: must be exact with solver fatrop (got {hessian!r})")
         if max_iter < 1:
             raise ValueError(f"max_iter: must be an integer >= 1 (got {max_iter})")
         if move_weight < 0:
@@ -109,66 +159,59 @@ class RecedingHorizon(SamplingShortest):
         self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
 
     # ---- to be stated by a subclass -------------------------------------------------------
-    def constraints(self, P, x, pa_now) -> list[tuple[ca.SX, float, float]]:
-        """Hard (expression, lower, upper) triples on the plan ``P`` (2, N) and rollout ``x``."""
-        raise NotImplementedError
+    def stage_constraints(self, st: Stage) -> list[tuple[ca.SX, float, float]]:
+        """Hard (expression, lower, upper) triples of one stage: (20b)/(27b) the speed limit,
+        clear of static obstacles."""
+        out = [(ca.sumsqr(st.move) / self.reach**2, 0.0, 1.0)]
+        for ox, oy, r in self.statics:
+            out.append((ca.sumsqr(st.position - ca.DM([ox, oy])) / self.reach**2,
+                        ((r + self.sc.attacker.radius) / self.reach) ** 2, ca.inf))
+        return out
 
-    def soft_constraints(self, P, x, pa_now) -> list[tuple[ca.SX, float, float]]:
+    def stage_soft_constraints(self, st: Stage) -> list[tuple[ca.SX, float, float]]:
         """Soft triples, expressions scaled to order one; each violation costs ``penalty`` v^2."""
         return []
 
-    def cost(self, P, x, pa_now, trap) -> ca.SX:
-        """The objective; ``trap`` (2,) is a parameter of the problem, so one compiled problem
-        serves every trap."""
+    def stage_cost(self, st: Stage) -> ca.SX:
+        """The objective's term of one stage."""
         raise NotImplementedError
 
-    # ---- the shared constraints -----------------------------------------------------------
-    def moves(self, P, pa_now) -> list[ca.SX]:
-        """Attacker displacement per sensor period, j = 0..N-1."""
-        prev = ca.horzcat(pa_now, P[:, :-1])
-        return [P[:, j] - prev[:, j] for j in range(self.horizon)]
+    def terminal_cost(self, pose: ca.SX, trap: ca.SX) -> ca.SX:
+        """The objective's term at the horizon's end, of the victim's pose x_N (3,): its
+        distance to the trap, an admissible bound on the rest of its path. ``trap`` (2,) is a
+        parameter of the problem, so one compiled problem serves every trap."""
+        return self.soft_norm(pose[:2] - trap)
 
-    def common_constraints(self, P, x, pa_now) -> list:
-        """Hard: (20b)/(27b) speed, static obstacles."""
-        out = []
-        for j, u in enumerate(self.moves(P, pa_now)):
-            out.append((ca.sumsqr(u) / self.reach**2, 0.0, 1.0))
-            for ox, oy, r in self.statics:
-                out.append((ca.sumsqr(P[:, j] - ca.DM([ox, oy])) / self.reach**2,
-                            ((r + self.sc.attacker.radius) / self.reach) ** 2, ca.inf))
-        return out
-
-    def distance_band(self, P, x, eta_max: float) -> list:
+    # ---- the shared terms -----------------------------------------------------------------
+    def distance_band(self, st: Stage, eta_max: float) -> list:
         """Soft: (20d)/(27d) ``eta <= ||P_j - p_v,j|| <= eta_max``, in units of eta_max^2."""
-        return [(ca.sumsqr(P[:, j] - x[j][:2]) / eta_max**2, (self.eta / eta_max) ** 2, 1.0)
-                for j in range(self.horizon)]
+        return [(ca.sumsqr(st.position - st.victim[:2]) / eta_max**2,
+                 (self.eta / eta_max) ** 2, 1.0)]
 
-    def sector(self, P, x) -> list:
+    def sector(self, st: Stage) -> list:
         """Soft: (20e) ``P_j`` inside the learned sector of the victim at instant j: within
         ``SECTOR_MARGIN D^`` (and eta) of it and on the inner side of both boundary rays, taken
         at ``SECTOR_MARGIN`` of the half-angles (a linear condition given the heading)."""
-        out = self.distance_band(P, x, SECTOR_MARGIN * self.radius)
+        out = self.distance_band(st, SECTOR_MARGIN * self.radius)
         lo, hi = (SECTOR_MARGIN * a for a in self.alpha)
-        for j in range(self.horizon):
-            rel, th = (P[:, j] - x[j][:2]) / self.radius, x[j][2]
-            ray_hi = ca.vertcat(ca.cos(th + hi), ca.sin(th + hi))
-            ray_lo = ca.vertcat(ca.cos(th + lo), ca.sin(th + lo))
-            out.append((ray_hi[0] * rel[1] - ray_hi[1] * rel[0], -ca.inf, 0.0))  # right of hi
-            out.append((ray_lo[0] * rel[1] - ray_lo[1] * rel[0], 0.0, ca.inf))  # left of lo
+        rel, th = (st.position - st.victim[:2]) / self.radius, st.victim[2]
+        ray_hi = ca.vertcat(ca.cos(th + hi), ca.sin(th + hi))
+        ray_lo = ca.vertcat(ca.cos(th + lo), ca.sin(th + lo))
+        out.append((ray_hi[0] * rel[1] - ray_hi[1] * rel[0], -ca.inf, 0.0))  # right of hi
+        out.append((ray_lo[0] * rel[1] - ray_lo[1] * rel[0], 0.0, ca.inf))  # left of lo
         return out
 
-    def move_cost(self, P, pa_now) -> ca.SX | float:
-        """``move_weight`` times the sum of the moves' norms per ``mu T~``, each norm smoothed
-        at zero by ``move_smoothing mu T~`` (0 when the weight is 0)."""
+    def move_cost(self, st: Stage) -> ca.SX | float:
+        """``move_weight`` times the move's norm per ``mu T~``, smoothed at zero by
+        ``move_smoothing mu T~`` (0 when the weight is 0)."""
         if not self.move_weight:
             return 0.0
-        eps = self.move_smoothing * self.reach
-        return self.move_weight * (sum(self.soft_norm(u, eps)
-                                       for u in self.moves(P, pa_now)) / self.reach)
+        return self.move_weight * self.soft_norm(st.move, self.move_smoothing * self.reach) / (
+            self.reach)
 
-    def path_length(self, x) -> ca.SX:
-        """The victim's predicted path length over the horizon."""
-        return sum(self.soft_norm(x[j + 1][:2] - x[j][:2]) for j in range(self.horizon))
+    def step_length(self, st: Stage) -> ca.SX:
+        """The victim's predicted path over the stage."""
+        return self.soft_norm(st.victim_next[:2] - st.victim[:2])
 
     @staticmethod
     def soft_norm(v, eps: float = 1e-6):
@@ -195,52 +238,76 @@ class RecedingHorizon(SamplingShortest):
         return [p.surrogate.step for p in self.plan_predictors]
 
     def _build(self) -> None:
-        """Multiple shooting: the victim states ``X`` (6 M, N), M rollouts of 6 rows, are
-        decision variables tied to the surrogates by equality constraints, which keeps the
-        problem far better conditioned than rolling the victim out inside the cost (single
-        shooting)."""
+        """The stages' NLP. Decision vector ``[s_0, u_0, s_1, u_1, ..., s_N]``: state ``s_j =
+        (x_j of the M rollouts (6 M), P_{j-1} (2))``, control ``u_j = (P_j, slacks of stage
+        j)``. Constraint rows per stage: the dynamics ``s_{j+1} - F(s_j, u_j)`` first (the
+        equalities FATROP's structure detection looks for), then ``s_0`` fixed to the
+        parameters (j = 0), the hard constraints, the soft ones minus their slacks."""
         N, steps = self.horizon, self.victim_steps()
         M = len(steps)
-        P, X = ca.SX.sym("P", 2, N), ca.SX.sym("X", 6 * M, N)
+        nx = 6 * M + 2
         par = ca.SX.sym("par", 10)  # see parameters()
-        pa_now = par[6:8]
-        rollouts, defects, blocks = [], [], []  # per member: poses x_0..x_N; X's start guess
-        for m, f in enumerate(steps):
-            Xm = X[6 * m:6 * m + 6, :]
-            states = [par[:6]] + [Xm[:, j] for j in range(N)]
-            rollouts.append([st[:3] for st in states])
-            defects += [Xm[:, j] - ca.vertcat(*f(states[j][:3], states[j][3:], P[:, j]))
-                        for j in range(N)]
-            pose, vel, rollout = par[:3], par[3:6], []  # the same member rolled out from P
-            for j in range(N):
-                pose, vel = f(pose, vel, P[:, j])
-                rollout.append(ca.vertcat(pose, vel))
-            blocks.append(ca.horzcat(*rollout))
-        hard = self.constraints(P, rollouts[0], pa_now)
-        soft = [c for x in rollouts for c in self.soft_constraints(P, x, pa_now)]
-        S = ca.SX.sym("S", len(soft))  # slack of each soft constraint
-        g = ca.vertcat(*[c[0] for c in hard], *[c[0] - S[i] for i, c in enumerate(soft)],
-                       *defects)
-        zeros = np.zeros(6 * M * N)
-        self._lbg = np.concatenate([[c[1] for c in hard + soft], zeros]).astype(float)
-        self._ubg = np.concatenate([[c[2] for c in hard + soft], zeros]).astype(float)
-        self._n_hard, self._n_soft = len(hard), len(soft)
-        reg = self.regularisation * sum(ca.sumsqr(u) for u in self.moves(P, pa_now)) / (
-            self.reach**2 * N)
-        cost = sum(self.cost(P, x, pa_now, par[8:10]) for x in rollouts) / M
-        J = cost + reg + self.penalty * ca.sumsqr(S)
-        self._soft = ca.Function("soft", [ca.vec(P), ca.vec(X), par],
-                                 [ca.vertcat(*[c[0] for c in soft])])
-        self._rollout = ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.vertcat(*blocks))])
-        nlp = {"x": ca.vertcat(ca.vec(P), ca.vec(X), S), "p": par, "f": J, "g": g}
-        self._objective = ca.Function("objective", [nlp["x"], par], [J])
+        s = [ca.SX.sym(f"s{j}", nx) for j in range(N + 1)]
+        blocks, pose, vel = [], [par[:3]] * M, [par[3:6]] * M  # the rollout of a plan (guesses)
+        Pg = ca.SX.sym("Pg", 2, N)
+        rows: list[tuple] = []  # (expression, lower, upper, kind) in constraint order
+        w, J, offset = [], 0.0, 0
+        index = {k: [] for k in ("plan", "states", "previous", "slacks")}
+        for j in range(N):
+            P = ca.SX.sym(f"P{j}", 2)
+            states, nxt, stages = [], [], []
+            for m, f in enumerate(steps):
+                x = s[j][6 * m:6 * m + 6]
+                pose_n, vel_n = f(x[:3], x[3:], P)
+                states += [pose_n, vel_n]
+                # FATROP needs every term within one stage, so x_{j+1} enters the stage's
+                # terms as f^(x_j, P_j); IPOPT and SQP take the next stage's variable, whose
+                # Hessian is far cheaper (IPOPT: 10.6 against 17.3 ms a decision, session 13)
+                ahead = pose_n if self.solver_name == "fatrop" else s[j + 1][6 * m:6 * m + 3]
+                stages.append(Stage(j, P, s[j][6 * M:], x[:3], ahead))
+                pose[m], vel[m] = f(pose[m], vel[m], Pg[:, j])
+                nxt += [pose[m], vel[m]]
+            blocks.append(ca.vertcat(*nxt))
+            rows += [(e, 0.0, 0.0, "dynamics")
+                     for e in ca.vertsplit(s[j + 1] - ca.vertcat(*states, P))]
+            if j == 0:
+                fixed = ca.vertcat(*[par[:6]] * M, par[6:8])
+                rows += [(e, 0.0, 0.0, "fixed") for e in ca.vertsplit(s[0] - fixed)]
+            rows += [(*c, "hard") for c in self.stage_constraints(stages[0])]
+            soft = [c for st in stages for c in self.stage_soft_constraints(st)]
+            S = ca.SX.sym(f"S{j}", len(soft))
+            rows += [(c[0] - S[i], c[1], c[2], "soft") for i, c in enumerate(soft)]
+            J += sum(self.stage_cost(st) for st in stages) / M
+            J += self.regularisation * ca.sumsqr(stages[0].move) / (self.reach**2 * N)
+            J += self.penalty * ca.sumsqr(S)
+            w += [s[j], P, S]
+            index["plan"].append(offset + nx + np.arange(2))
+            index["slacks"].append(offset + nx + 2 + np.arange(len(soft)))
+            offset += nx + 2 + len(soft)
+            index["states"].append(offset + np.arange(6 * M))
+            index["previous"].append(offset + 6 * M + np.arange(2))
+        w.append(s[N])
+        J += sum(self.terminal_cost(s[N][6 * m:6 * m + 3], par[8:10]) for m in range(M)) / M
+        self._index = {k: np.concatenate(v) for k, v in index.items()}
+        self._index["fixed"] = np.arange(nx)
+        kinds = np.array([r[3] for r in rows])
+        self._rows = {k: np.flatnonzero(kinds == k) for k in ("hard", "soft")}
+        self._lbg = np.array([r[1] for r in rows], dtype=float)
+        self._ubg = np.array([r[2] for r in rows], dtype=float)
+        self._n_soft = len(self._rows["soft"])
+        g = ca.vertcat(*[r[0] for r in rows])
+        z = ca.vertcat(*w)
+        self._n_x = z.numel()
+        slacks = z[self._index["slacks"].tolist()]
+        # the soft constraints' own values: their rows of g with the slacks added back
+        self._soft = ca.Function("soft", [z, par], [g[self._rows["soft"].tolist()] + slacks])
+        self._rollout = ca.Function("rollout", [ca.vec(Pg), par], [ca.vec(ca.horzcat(*blocks))])
+        nlp = {"x": z, "p": par, "f": J, "g": g}
+        self._objective = ca.Function("objective", [z, par], [J])
         self._maps: dict[tuple[str, int], ca.Function] = {}  # (function, k) -> its map over k
-        if self.solver_name == "ipopt":
-            plugin, opts = "ipopt", {**_IPOPT, "ipopt.max_iter": self.max_iter,
-                                     "ipopt.hessian_approximation": self.hessian}
-        else:
-            plugin, opts = "sqpmethod", {**_SQP, "max_iter": self.max_iter,
-                                         "hessian_approximation": self.hessian}
+        plugin, opts = nlpsol_options(self.solver_name, self.max_iter, self.hessian)
+        if self.solver_name == "fatrop":
+            opts["equality"] = [bool(k == "dynamics") for k in kinds]
         self.nlpsol_options = {**opts, **self.solver_options}
         self._solver = (compiled_nlpsol("mpc", plugin, nlp, self.nlpsol_options) if self.codegen
                         else ca.nlpsol("mpc", plugin, nlp, {**self.nlpsol_options, "expand": True}))
@@ -286,11 +353,26 @@ class RecedingHorizon(SamplingShortest):
         """Decision vectors (k, n_x) for ``plans`` (k, 2, N): each plan, its victim rollout
         (no defects) and the least slacks that make it meet the soft constraints."""
         k = len(plans)
-        p = plans.transpose(0, 2, 1).reshape(k, -1)
-        states = np.asarray(self._mapped("rollout", k)(p.T, par)).T
-        e = np.asarray(self._mapped("soft", k)(p.T, states.T, par)).T
-        n, m = self._n_hard, self._n_soft
-        return np.hstack([p, states, e - np.clip(e, self._lbg[n:n + m], self._ubg[n:n + m])])
+        p = plans.transpose(0, 2, 1).reshape(k, -1)  # (k, 2 N): P_0, P_1, ...
+        states = np.asarray(self._mapped("rollout", k)(p.T, par)).T  # (k, 6 M N)
+        z = np.zeros((k, self._n_x))
+        z[:, self._index["plan"]] = p
+        z[:, self._index["states"]] = states
+        z[:, self._index["previous"]] = p
+        fixed = np.concatenate([*[par[:6]] * self.ensemble, par[6:8]])
+        z[:, self._index["fixed"]] = fixed
+        e = np.asarray(self._mapped("soft", k)(z.T, par)).T
+        lo, hi = self._lbg[self._rows["soft"]], self._ubg[self._rows["soft"]]
+        z[:, self._index["slacks"]] = e - np.clip(e, lo, hi)
+        return z
+
+    def split(self, z: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+        """A decision vector's plan (2, N), victim rollout (6 M, N: column j the state after
+        P_j) and slacks (in stage order)."""
+        z = np.asarray(z, dtype=float).ravel()
+        N = self.horizon
+        return (z[self._index["plan"]].reshape(N, 2).T,
+                z[self._index["states"]].reshape(N, -1).T, z[self._index["slacks"]])
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         if self.reenter_outside and not self.in_sector(d.next_pose, d.attacker):
@@ -316,10 +398,11 @@ class RecedingHorizon(SamplingShortest):
         self.iterations.append(int(stats.get("iter_count", -1)))
         self.solve_status.append(str(stats.get("return_status", "")))
         z = np.asarray(sol["x"]).ravel()
-        plan = z[: 2 * self.horizon].reshape(self.horizon, 2).T
-        n, g = self._n_hard, np.asarray(sol["g"]).ravel()[: self._n_hard]
-        usable = (np.all(np.isfinite(z)) and np.all(g >= self._lbg[:n] - FEASIBILITY_TOL)
-                  and np.all(g <= self._ubg[:n] + FEASIBILITY_TOL))
+        plan = self.split(z)[0]
+        hard = self._rows["hard"]
+        g = np.asarray(sol["g"]).ravel()[hard]
+        usable = (np.all(np.isfinite(z)) and np.all(g >= self._lbg[hard] - FEASIBILITY_TOL)
+                  and np.all(g <= self._ubg[hard] + FEASIBILITY_TOL))
         if usable:  # converged, or stopped at max_iter on an iterate meeting the hard constraints
             self._plan = plan
             self._duals = ({"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}

@@ -11,10 +11,11 @@ cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of mo
 over a horizon against about 0.6 of predicted path). The attack starts by Algorithm 2's rule
 (the victim within r_d of p_s); before it the attacker shadows the victim out of its sector
 (``shadow``, the MPC planners' default) instead of waiting beside p_s.
-IPOPT stops after ``max_iter`` 15 iterations; with the move cost most solves use the whole
-budget, and a stopped iterate that meets the hard constraints is executed. IPOPT's barrier
-parameter comes from the LOQO rule (``mu_oracle``), which makes an iteration about a fifth
-cheaper than its default quality function and gives the same paths at this budget (session 11).
+The solver (FATROP by default) stops after ``max_iter`` 15 iterations; with the move cost
+most solves use the whole budget, and a stopped iterate that meets the hard constraints is
+executed. With ``solver="ipopt"`` the barrier parameter comes from the LOQO rule
+(``mu_oracle``), which makes an iteration about a fifth cheaper than IPOPT's default quality
+function and gives the same paths at this budget (session 11).
 
 The L1 term is measured (docs/results/mpc.md, session 10): on paper-sim, lead 3, 50 seeds per
 trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Each metre the
@@ -30,14 +31,11 @@ from mpcattack.planners.mpc import RecedingHorizon
 class MPCP1(RecedingHorizon):
     name = "mpc-p1"
 
-    def constraints(self, P, x, pa_now):
-        return self.common_constraints(P, x, pa_now)
+    def stage_soft_constraints(self, st):
+        return self.sector(st)
 
-    def soft_constraints(self, P, x, pa_now):
-        return self.sector(P, x)
-
-    def cost(self, P, x, pa_now, trap):
-        return self.path_length(x) + self.soft_norm(x[-1][:2] - trap) + self.move_cost(P, pa_now)
+    def stage_cost(self, st):
+        return self.step_length(st) + self.move_cost(st)
 
 
 __all__ = ["MPCP1"]

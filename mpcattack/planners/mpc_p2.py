@@ -46,17 +46,14 @@ class MPCP2(RecedingHorizon):
         super().on_reset()
         self.idle_decisions = 0
 
-    def constraints(self, P, x, pa_now):
-        return self.common_constraints(P, x, pa_now)
-
-    def soft_constraints(self, P, x, pa_now):
+    def stage_soft_constraints(self, st):
         if self.use_sector:
-            return self.sector(P, x)
-        return self.distance_band(P, x, self.sc.attacker.safety_distance_max)
+            return self.sector(st)
+        return self.distance_band(st, self.sc.attacker.safety_distance_max)
 
-    def cost(self, P, x, pa_now, trap):
-        path = self.path_weight * self.path_length(x) if self.path_weight else 0.0
-        return self.move_cost(P, pa_now) + path + self.soft_norm(x[-1][:2] - trap)
+    def stage_cost(self, st):
+        path = self.path_weight * self.step_length(st) if self.path_weight else 0.0
+        return self.move_cost(st) + path
 
     def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
         if np.hypot(*(plan[:, 0] - d.attacker)) < self.idle_tolerance * self.reach:
