@@ -253,6 +253,16 @@ def test_move_cost_adds_the_smoothed_norms_of_the_moves(dwa_learning):
     assert values[w] - values[0.0] == pytest.approx(by_hand, rel=1e-9)
 
 
+def test_solver_and_hessian_are_checked():
+    solvers = r"^--solver: must be one of fatrop, ipopt, sqp \(got 'x'\)"
+    with pytest.raises(InputError, match=solvers):
+        make_planner("mpc-p1", TRAP, solver="x")
+    hessian = r"^--hessian: must be exact with solver fatrop \(got 'limited-memory'\)"
+    with pytest.raises(InputError, match=hessian):
+        make_planner("mpc-p2", TRAP, hessian="limited-memory")
+    make_planner("mpc-p1", TRAP, solver="ipopt", hessian="limited-memory")  # IPOPT has one
+
+
 def test_mpc_p2_rejects_negative_weights():
     with pytest.raises(InputError, match=r"--path_weight: must be >= 0 \(got -1.0\)"):
         make_planner("mpc-p2", TRAP, path_weight=-1.0)

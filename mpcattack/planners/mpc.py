@@ -248,14 +248,12 @@ class RecedingHorizon(SamplingShortest):
         nx = 6 * M + 2
         par = ca.SX.sym("par", 10)  # see parameters()
         s = [ca.SX.sym(f"s{j}", nx) for j in range(N + 1)]
-        blocks, pose, vel = [], [par[:3]] * M, [par[3:6]] * M  # the rollout of a plan (guesses)
-        Pg = ca.SX.sym("Pg", 2, N)
         rows: list[tuple] = []  # (expression, lower, upper, kind) in constraint order
         w, J, offset = [], 0.0, 0
         index = {k: [] for k in ("plan", "states", "previous", "slacks")}
         for j in range(N):
             P = ca.SX.sym(f"P{j}", 2)
-            states, nxt, stages = [], [], []
+            states, stages = [], []
             for m, f in enumerate(steps):
                 x = s[j][6 * m:6 * m + 6]
                 pose_n, vel_n = f(x[:3], x[3:], P)
@@ -265,9 +263,6 @@ class RecedingHorizon(SamplingShortest):
                 # Hessian is far cheaper (IPOPT: 10.6 against 17.3 ms a decision, session 13)
                 ahead = pose_n if self.solver_name == "fatrop" else s[j + 1][6 * m:6 * m + 3]
                 stages.append(Stage(j, P, s[j][6 * M:], x[:3], ahead))
-                pose[m], vel[m] = f(pose[m], vel[m], Pg[:, j])
-                nxt += [pose[m], vel[m]]
-            blocks.append(ca.vertcat(*nxt))
             rows += [(e, 0.0, 0.0, "dynamics")
                      for e in ca.vertsplit(s[j + 1] - ca.vertcat(*states, P))]
             if j == 0:
@@ -301,7 +296,7 @@ class RecedingHorizon(SamplingShortest):
         slacks = z[self._index["slacks"].tolist()]
         # the soft constraints' own values: their rows of g with the slacks added back
         self._soft = ca.Function("soft", [z, par], [g[self._rows["soft"].tolist()] + slacks])
-        self._rollout = ca.Function("rollout", [ca.vec(Pg), par], [ca.vec(ca.horzcat(*blocks))])
+        self._rollout = self._rollout_function(steps)
         nlp = {"x": z, "p": par, "f": J, "g": g}
         self._objective = ca.Function("objective", [z, par], [J])
         self._maps: dict[tuple[str, int], ca.Function] = {}  # (function, k) -> its map over k
@@ -311,6 +306,17 @@ class RecedingHorizon(SamplingShortest):
         self.nlpsol_options = {**opts, **self.solver_options}
         self._solver = (compiled_nlpsol("mpc", plugin, nlp, self.nlpsol_options) if self.codegen
                         else ca.nlpsol("mpc", plugin, nlp, {**self.nlpsol_options, "expand": True}))
+
+    def _rollout_function(self, steps: list[ca.Function]) -> ca.Function:
+        """``(vec(P) (2 N,), par) -> vec(X)``: the M rollouts of a plan, ``X`` (6 M, N) with
+        column j the states after P_j (a start guess without defects)."""
+        P, par = ca.SX.sym("P", 2, self.horizon), ca.SX.sym("par", 10)
+        pose, vel, columns = [par[:3]] * len(steps), [par[3:6]] * len(steps), []
+        for j in range(self.horizon):
+            for m, f in enumerate(steps):
+                pose[m], vel[m] = f(pose[m], vel[m], P[:, j])
+            columns.append(ca.vertcat(*[ca.vertcat(a, b) for a, b in zip(pose, vel, strict=True)]))
+        return ca.Function("rollout", [ca.vec(P), par], [ca.vec(ca.horzcat(*columns))])
 
     def parameters(self, pose: NDArray, vel: NDArray, attacker: NDArray) -> NDArray:
         """The NLP's parameter vector (10,): the victim's pose (3) and velocity state (3) at the
