@@ -37,7 +37,7 @@ def make_planner(name: str, trap: ArrayLike, seed: int = 0, **options) -> Planne
             raise InputError(f"--{key}: not an option of planner {name}")
     try:
         return factory(trap, seed=seed, **options)
-    except (ValueError, TypeError) as exc:  # e.g. "solver: must be one of ipopt, sqp"
+    except (ValueError, TypeError) as exc:  # e.g. "solver: must be one of fatrop, ipopt, sqp"
         raise InputError(f"--{exc}") from None
 
 

@@ -109,7 +109,7 @@ class RecedingHorizon(SamplingShortest):
     scores the same and the solver's attacker trails the victim); ``codegen``: solve through
     the problem compiled to C (:mod:`mpcattack.codegen`: built once per learned model and
     options, about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
-    interpreter, the same numbers about 1.4x slower; ``compression_seed`` the k-means seed of
+    interpreter, the same numbers about 2.3x slower; ``compression_seed`` the k-means seed of
     the compressed surrogate (not the run's seed: the planning model depends on the learned
     model only, so one compiled problem serves every run); ``ensemble``: plan through that
     many compressions at once (k-means seeds ``compression_seed`` and on), one victim rollout
