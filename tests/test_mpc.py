@@ -264,6 +264,9 @@ def test_solver_and_hessian_are_checked():
 
 
 def test_mpc_p2_rejects_negative_weights():
+    with pytest.raises(InputError, match=r"^--idle_tolerance: must be in \[0, 1\], a share of mu "
+                                         r"T~ \(got 1.5\)"):
+        make_planner("mpc-p2", TRAP, idle_tolerance=1.5)
     with pytest.raises(InputError, match=r"--path_weight: must be >= 0 \(got -1.0\)"):
         make_planner("mpc-p2", TRAP, path_weight=-1.0)
     with pytest.raises(InputError, match=r"--move_weight: must be >= 0 \(got -0.1\)"):

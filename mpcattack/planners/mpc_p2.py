@@ -16,10 +16,12 @@ where the surrogate was learned, with re-entry toward eq. (21) from outside it
 outside the sector.
 
 The defaults are measured (docs/results/mpc.md): on paper-sim's trap (-10,15), 20 seeds,
-``move_weight`` 0.01 reached the trap on 20/20 (0.015: 8/20, 0.02: 0/20); with it,
-``idle_tolerance`` 0.1, 0.3, 0.5, 0.7 gave 20/20 at active ratios 0.918, 0.786, 0.685, 0.612,
-and 0.9 gave 18/20 (0.574); the earlier defaults, the pure P2 form (``move_weight=0.05,
-path_weight=0, sector=False, reenter=False``), 0/20.
+``move_weight`` 0.01 reached the trap on 20/20 (0.015: 8/20, 0.02: 0/20); the earlier
+defaults, the pure P2 form (``move_weight=0.05, path_weight=0, sector=False, reenter=False``),
+0/20. ``idle_tolerance`` 0.7 (session 13; FATROP, lead 3, the refined model, 50 seeds per
+trap): 50/50 on both traps at active ratios 0.631 and 0.604, against 0.696 and 0.672 with 0.5,
+the paths per seed unchanged (median ratio 1.0000 on both); 0.9 gave 50/50 at 0.601 and 0.566,
+but 1.0 % and 0.3 % longer paths and an eta violation.
 """
 
 from __future__ import annotations
@@ -34,10 +36,13 @@ from mpcattack.planners.mpc import RecedingHorizon
 class MPCP2(RecedingHorizon):
     name = "mpc-p2"
 
-    def __init__(self, trap, seed: int = 0, idle_tolerance: float = 0.5,
+    def __init__(self, trap, seed: int = 0, idle_tolerance: float = 0.7,
                  path_weight: float = 1.0, sector: bool = True, reenter: bool = True,
                  **options) -> None:
         super().__init__(trap, seed, reenter=reenter, **options)
+        if not 0 <= idle_tolerance <= 1:
+            raise ValueError(f"idle_tolerance: must be in [0, 1], a share of mu T~ "
+                             f"(got {idle_tolerance})")
         if path_weight < 0:
             raise ValueError(f"path_weight: must be >= 0 (got {path_weight})")
         self.idle_tolerance, self.path_weight, self.use_sector = idle_tolerance, path_weight, sector
