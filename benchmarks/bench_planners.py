@@ -18,9 +18,9 @@
    times of ``make_step`` against mpc-p1's solver call on the same states (replayed with its
    recorded start), and the ratios of the medians; also mpc-p1's problem as posed for IPOPT
    (``solver=ipopt``) solved from the same recorded starts (without duals: those are
-   FATROP's); do-mpc as it comes and with its
-   NLP compiled (``MPC.compile_nlp``, same gcc flags). do-mpc is imported
-   here only (``pip install do-mpc``); without it the section is skipped. The first build of a
+   FATROP's); do-mpc as it comes and with its NLP compiled (``MPC.compile_nlp``, same gcc
+   flags). do-mpc is imported here only (``pip install do-mpc``); without it the section is
+   skipped. The first build of a
    compiled problem takes tens of seconds (``build s``); later runs load it from the cache.
 
     python benchmarks/bench_planners.py [--scenario paper-sim] [--victim dwa]
