@@ -71,13 +71,14 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     from mpcattack.victims import make_victim
     from mpcattack.world.simulator import Simulator
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, args.overrides)
     spec = args.victim or scenario.victim.kind
     victim = make_victim(spec)
     traj = Simulator(scenario, victim, seed=args.seed).run()
     traj.meta["victim"] = spec
     out = Path(args.out or f"runs/simulate-{scenario.name}-{Path(spec).name}-s{args.seed}")
-    result = {"scenario": scenario.name, "victim": spec, "seed": args.seed}
+    result = {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
+              "victim": spec, "seed": args.seed}
     result.update(simulate_metrics(traj, scenario))
     result["trajectory"] = str(traj.save(out / "trajectory.npz"))
     plot_run(traj, scenario, out / "run.png")
@@ -92,7 +93,7 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, args.overrides)
     spec = args.victim or scenario.victim.kind
     out = Path(args.out)
     result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
@@ -103,7 +104,8 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     result.trajectory.meta["victim"] = spec
     figure = out.with_name(out.stem + "-excitation.png")
     plot_run(result.trajectory, scenario, figure, title=f"{scenario.name}: Algorithm 1 vs {spec}")
-    return {"scenario": scenario.name, "victim": spec, "seed": args.seed, **result.metrics,
+    return {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
+            "victim": spec, "seed": args.seed, **result.metrics,
             "model": str(model_path), "oracle_model": str(oracle_file), "figure": str(figure)}
 
 
@@ -117,7 +119,7 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     from mpcattack.victims import make_victim
     from mpcattack.world.trajectory import Trajectory
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, args.overrides)
     options = _planner_options(args)
     spec = args.victim or scenario.victim.kind
     model = AvoidanceModel.load(args.model)
@@ -139,7 +141,8 @@ def cmd_refine(args: argparse.Namespace) -> dict:
                     progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"),
                     n_jobs=args.jobs)
     path = result.model.save(out)
-    return {"scenario": scenario.name, "victim": spec, "planner": args.planner,
+    return {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
+            "victim": spec, "planner": args.planner,
             "base_model": str(args.model), "base_samples": len(data.q_in),
             "episodes": result.episodes, "rounds": result.rounds, "model": str(path)}
 
@@ -151,7 +154,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, args.overrides)
     trap = parse_trap(args.trap, scenario)
     options = _planner_options(args)
     spec = args.victim or scenario.victim.kind
@@ -162,7 +165,8 @@ def cmd_attack(args: argparse.Namespace) -> dict:
         raise InputError("--model: give a model file or --learn")
     if args.learn:
         model_path = out / "model.npz"
-        cmd_learn(argparse.Namespace(scenario=args.scenario, victim=spec, samples=None,
+        cmd_learn(argparse.Namespace(scenario=args.scenario, overrides=args.overrides,
+                                     victim=spec, samples=None,
                                      sigma=None, seed=args.seed, out=str(model_path),
                                      json=True))
     else:
@@ -176,7 +180,8 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     result = run_attack(scenario, victim, args.planner, knowledge, trap, seed=args.seed,
                         planner_options=options)
     result.trajectory.meta.update(victim=spec, planner_options=options)
-    metrics = {**result.metrics, "victim": spec, "planner_options": options,
+    metrics = {**result.metrics, "scenario_overrides": list(scenario.overrides),
+               "victim": spec, "planner_options": options,
                "model": str(model_path),
                "trajectory": str(result.trajectory.save(out / "trajectory.npz"))}
     metrics["figure"] = str(plot_attack(result.trajectory, scenario, metrics, out / "attack.png"))
@@ -208,6 +213,13 @@ def _planner_options(args: argparse.Namespace) -> dict:
     return options
 
 
+def _scenario_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="change one field of the scenario file (repeatable), e.g. "
+                        "victim.obstacle_memory=1.0 or victim.dwa.heading_weight=0.2")
+
+
 def _attack_options(p: argparse.ArgumentParser) -> None:
     """The planner options ``attack`` and ``refine`` take (see :func:`_planner_options`)."""
     p.add_argument("--lead", type=_at_least(float, 0.0),
@@ -233,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scenarios)
 
     p = sub.add_parser("simulate", help="run the victim with the attacker idle")
-    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    _scenario_arguments(p)
     p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed (sensor noise)")
     p.add_argument("--out", help="output folder for trajectory.npz and run.png")
@@ -241,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("learn", help="Algorithm 1: infer D, alpha, the goal and learn f^ (SVR)")
-    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    _scenario_arguments(p)
     p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
     p.add_argument("--samples", type=_at_least(int, 10),
                    help="excitation samples k_max (default: the scenario's learning.n_samples)")
@@ -256,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("refine", help="attack episodes with a learned model, then refit f^ on "
                                       "J plus their samples (beyond the paper)")
-    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    _scenario_arguments(p)
     p.add_argument("--model", required=True,
                    help="model file from mpcattack learn (its -excitation.npz beside it)")
     p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
@@ -279,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_refine)
 
     p = sub.add_parser("attack", help="drive the victim into a trap with a planner")
-    p.add_argument("scenario", help="preset name or path to a scenario TOML file")
+    _scenario_arguments(p)
     p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
                    help=f"one of {', '.join(PLANNERS)}")
     src = p.add_mutually_exclusive_group()

@@ -171,7 +171,8 @@ def run_path(out: Path, planner: str, trap, seed: int) -> Path:
 
 def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
              max_sector_deg: float | None, planner: str, trap: tuple[float, float], seed: int,
-             out: Path, oracle: str = "none", options: dict | None = None) -> dict:
+             out: Path, oracle: str = "none", options: dict | None = None,
+             overrides: tuple[str, ...] = ()) -> dict:
     """One attack run's metrics (kept in ``out``; an existing file is returned as it is)."""
     path = run_path(out, planner, trap, seed)
     if path.is_file():
@@ -182,13 +183,14 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
-    result = {"scenario": scenario_name, "victim": victim_name, "planner": planner,
+    result = {"scenario": scenario_name, "scenario_overrides": list(overrides),
+              "victim": victim_name, "planner": planner,
               "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha,
               "max_sector_deg": max_sector_deg, "code_sha256": code_sha256(), "oracle": oracle,
               "planner_options": options or {}}
     start = time.perf_counter()
     try:
-        scenario = load_scenario(scenario_name)
+        scenario = load_scenario(scenario_name, overrides)
         model = load_model(model_path, max_sector_deg)
         result["detection_angle_used_deg"] = [float(np.degrees(a))
                                               for a in model.detection_angle]
@@ -220,7 +222,7 @@ def ensure_model(args: argparse.Namespace) -> Path:
     from mpcattack.victims import make_victim
 
     print(f"learning {args.scenario} / {args.victim} (seed 0) ...", file=sys.stderr)
-    result = learn(load_scenario(args.scenario), make_victim(args.victim), seed=0,
+    result = learn(load_scenario(args.scenario, args.overrides), make_victim(args.victim), seed=0,
                    progress=True, checkpoint=args.out / "excitation.npz")
     result.oracle_model.save(args.out / "model-oracle.npz")
     (args.out / "learning.json").write_text(json.dumps(result.metrics, indent=1))
@@ -402,7 +404,7 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
            traps: list[tuple[float, float]]) -> str:
     from mpcattack.scenarios import load_scenario
 
-    unit = load_scenario(args.scenario).length_unit
+    unit = load_scenario(args.scenario, args.overrides).length_unit
     codes = {r.get("code_sha256") for r in results}
     used = {tuple(r["detection_angle_used_deg"]) for r in results
             if "detection_angle_used_deg" in r}
@@ -410,13 +412,14 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
         f" with its learned sector narrowed to at most {args.max_sector_deg:g} deg (alpha^ used: "
         + ", ".join(f"[{lo:.1f}, {hi:.1f}] deg" for lo, hi in sorted(used)) + ")")
     option_note = option_text(args.planner_options)
+    set_note = f" with {', '.join(args.overrides)} (labelled variant)" if args.overrides else ""
     code_note = (f"mpcattack at {git_revision()} (sources sha256 {next(iter(codes))[:12]})"
                  if len(codes) == 1 and None not in codes else
                  f"WARNING: results of {len(codes)} different mpcattack source versions")
     errors = [r for r in results if "error" in r]
     secs = np.array([r["seconds"] for r in results if "seconds" in r], dtype=float)
     parts = [
-        f"## {args.scenario}, {args.victim} victim: {', '.join(args.planners)}", "",
+        f"## {args.scenario}{set_note}, {args.victim} victim: {', '.join(args.planners)}", "",
         f"{code_note}. Model `{model}`{clip_note}{option_note}; seeds {seed_text(args.seeds)}; "
         f"traps {', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
         "over the successful runs (a second row summarises the failed ones); 'paper' rows are "
@@ -455,6 +458,9 @@ def seed_text(seeds: list[int]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-sim")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        dest="overrides", help="change one field of the scenario (repeatable), "
+                        "e.g. victim.obstacle_memory=1.0")
     parser.add_argument("--victim", default=None, help="dwa, apf or module:Class "
                         "(default: the scenario's victim kind)")
     parser.add_argument("--planners", nargs="+", default=["sampling-shortest",
@@ -487,7 +493,10 @@ def main() -> None:
     from mpcattack.planners import PLANNERS, make_planner
     from mpcattack.scenarios import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    try:
+        scenario = load_scenario(args.scenario, args.overrides)
+    except InputError as exc:
+        raise SystemExit(str(exc)) from None
     args.victim = args.victim or scenario.victim.kind
     args.seeds = parse_seeds(args.seeds)
     unknown = [p for p in args.planners if p not in PLANNERS]
@@ -510,9 +519,11 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     model = ensure_model(args)
     info = load_model(model, None).info
-    if (info.get("scenario"), info.get("victim")) != (args.scenario, args.victim):
-        print(f"warning: {model} was learned on {info.get('scenario')} / {info.get('victim')}, "
-              f"not {args.scenario} / {args.victim}", file=sys.stderr)
+    learned_on = (info.get("scenario"), info.get("scenario_overrides", []), info.get("victim"))
+    if learned_on != (scenario.name, args.overrides, args.victim):
+        print(f"warning: {model} was learned on {learned_on[0]} {learned_on[1]} / "
+              f"{learned_on[2]}, not {scenario.name} {args.overrides} / {args.victim}",
+              file=sys.stderr)
     sha = file_sha256(model)
     code = code_sha256()
     tasks = list(itertools.product(args.planners, traps, args.seeds))
@@ -525,6 +536,8 @@ def main() -> None:
             raise SystemExit(f"{path}: made with another model than {model}; use a new --out")
         if old.get("max_sector_deg") != args.max_sector_deg:
             raise SystemExit(f"{path}: made with another --max-sector-deg; use a new --out")
+        if old.get("scenario_overrides", []) != args.overrides:
+            raise SystemExit(f"{path}: made with other --set values; use a new --out")
         if old.get("planner_options", {}) != args.planner_options[planner]:
             raise SystemExit(f"{path}: made with other --planner-option values; use a new --out")
         if old.get("code_sha256") != code and not args.allow_code_change:
@@ -535,7 +548,8 @@ def main() -> None:
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
             delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
-                              p, t, s, args.out, args.oracle, args.planner_options[p])
+                              p, t, s, args.out, args.oracle, args.planner_options[p],
+                              tuple(args.overrides))
             for p, t, s in tasks),
         total=len(tasks), desc="attack runs"))
     text = report(results, args, model, traps)

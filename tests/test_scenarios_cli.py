@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,23 @@ def test_every_preset_loads(name):
     sc = load_scenario(name)
     assert sc.name == name and sc.description
     assert load_scenario(ROOT / "mpcattack" / "scenarios" / "presets" / f"{name}.toml") == sc
+
+
+def test_set_changes_only_the_named_fields_and_is_recorded():
+    base = load_scenario("paper-sim")
+    sc = load_scenario("paper-sim", ["victim.obstacle_memory=1.5", "victim.dwa.heading_weight=0.2",
+                                     'victim.kind="apf"', "attack.traps=[[5, 12]]"])
+    assert sc.overrides == ("victim.obstacle_memory=1.5", "victim.dwa.heading_weight=0.2",
+                            'victim.kind="apf"', "attack.traps=[[5, 12]]")
+    want = replace(base, victim=replace(base.victim, obstacle_memory=1.5, kind="apf",
+                                        dwa=replace(base.victim.dwa, heading_weight=0.2)),
+                   attack=replace(base.attack, traps=((5.0, 12.0),)),
+                   overrides=sc.overrides)
+    assert sc == want
+    assert base.victim.obstacle_memory == 0.0 and base.overrides == ()  # the file's default
+    # a bare word is a string; the preset file itself is not touched
+    assert load_scenario("paper-sim", ["victim.kind=apf"]).victim.kind == "apf"
+    assert load_scenario("paper-sim") == base
 
 
 def test_sensor_every():
@@ -155,6 +173,26 @@ BAD = {
         lambda t: _edit(t, "smoother_accel = 0.5 ", "smoother_accel = -0.5 "),
         ["learning.smoother_accel", "> 0", "-0.5"],
     ),
+    "set_negative_memory": (
+        lambda t: ["paper-sim", "--set", "victim.obstacle_memory=-1"],
+        ["victim.obstacle_memory", ">= 0 and <= 3600", "-1"],
+    ),
+    "set_misspelt_field": (
+        lambda t: ["paper-sim", "--set", "victim.dwa.heading_wieght=0.2"],
+        ["victim.dwa.heading_wieght", "unknown field"],
+    ),
+    "set_without_value": (
+        lambda t: ["paper-sim", "--set", "victim.obstacle_memory"],
+        ["--set", "KEY=VALUE", "victim.obstacle_memory"],
+    ),
+    "set_into_a_number": (
+        lambda t: ["paper-sim", "--set", "victim.max_speed.x=1"],
+        ["--set victim.max_speed.x", "victim.max_speed is not a table"],
+    ),
+    "set_breaks_a_cross_field_rule": (
+        lambda t: ["paper-sim", "--set", "attacker.safety_distance=3"],
+        ["attacker.safety_distance", "< victim.detection_radius (2.5)", "3"],
+    ),
 }
 
 
@@ -183,6 +221,15 @@ def test_bad_cli_option_is_one_line(capsys):
 
 
 # ---------------------------------------------------------------------------- commands
+
+
+def test_simulate_with_set_records_it_and_uses_it(tmp_path, capsys):
+    args = ["simulate", "paper-sim", "--json", "--set", "victim.goal=[6.0, 6.0]"]
+    assert main([*args, "--out", str(tmp_path / "run")]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["scenario_overrides"] == ["victim.goal=[6.0, 6.0]"]
+    assert result["outcome"] == "goal"  # the goal moved to (6, 6): about half the drive
+    assert result["straight_line"] == pytest.approx(6 * math.sqrt(2), rel=1e-15)
 
 
 def test_simulate_json_and_files(tmp_path, capsys):

@@ -19,7 +19,7 @@ from mpcattack.metrics import (
 from mpcattack.scenarios import Obstacle, load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.attacker import apply_move
-from mpcattack.world.perception import perceived
+from mpcattack.world.perception import ObstacleMemory, perceived
 from mpcattack.world.sensor import PositionSensor
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
@@ -176,7 +176,74 @@ def test_perception_selects_obstacles_in_the_sector():
     assert perceived(NO_OBS, np.zeros(2), 0.0, vc).shape == (0, 3)
 
 
+def test_obstacle_memory_keeps_what_left_the_sector_for_its_seconds():
+    vc = replace(load_scenario("paper-sim").victim, obstacle_memory=1.0)  # D 2.5, +-75 deg
+    memory, here = ObstacleMemory(vc), np.zeros(2)
+    post = np.array([[1.0, 0.0, 0.1]])  # 1 m ahead of a victim facing +x
+    np.testing.assert_array_equal(memory(0.0, post, here, 0.0), post)
+    # the victim turns to face +y: the post is abeam (bearing -90 deg), out of the sector
+    assert perceived(post, here, math.pi / 2, vc).shape == (0, 3)
+    np.testing.assert_array_equal(memory(0.5, post, here, math.pi / 2), post)
+    np.testing.assert_array_equal(memory(1.0, post, here, math.pi / 2), post)  # 1.0 s ago
+    # seen last at t = 0 (out of the sector since): forgotten once more than 1 s has passed
+    assert memory(1.1, post, here, math.pi / 2).shape == (0, 3)
+
+
+def test_obstacle_memory_clears_a_sighting_the_sector_sees_empty_and_zero_is_perceived():
+    vc = replace(load_scenario("paper-sim").victim, obstacle_memory=2.0)
+    memory, here = ObstacleMemory(vc), np.zeros(2)
+    walker = np.array([[1.0, 0.0, 0.1]])
+    memory(0.0, walker, here, 0.0)
+    # it walks to (1, 1), still in the sector (bearing 45 deg): (1, 0) is seen empty
+    moved = np.array([[1.0, 1.0, 0.1]])
+    np.testing.assert_array_equal(memory(0.1, moved, here, 0.0), moved)
+    # the victim turns to face -y: (1, 1) leaves the sector (bearing 135 deg), and (1, 0)
+    # (bearing 90 deg) is out of it too, but was cleared at t = 0.1: only (1, 1) is kept
+    gone = np.array([[9.0, 9.0, 0.1]])
+    np.testing.assert_array_equal(memory(0.2, gone, here, -math.pi / 2), moved)
+    memory.reset()
+    assert memory(0.3, gone, here, -math.pi / 2).shape == (0, 3)
+    # without memory it is perception, row for row
+    zero, pts = ObstacleMemory(load_scenario("paper-sim").victim), np.array(
+        [[1.0, 0.0, 0.1], [0.0, 1.0, 0.1], [2.0, -0.5, 0.2]])
+    for t, heading in enumerate([0.0, math.pi / 2, 0.0]):
+        np.testing.assert_array_equal(zero(0.1 * t, pts, here, heading),
+                                      perceived(pts, here, heading, zero.config))
+
+
 # ---------------------------------------------------------------------------- closed loop
+
+
+class CountingVictim:
+    """Drives straight along its heading at 0.5 m/s and records how many obstacles it is handed."""
+
+    name = "counting"
+    kinematics = "unicycle"
+
+    def reset(self, config, dt):
+        self.handed = []
+
+    def step(self, state, obstacles):
+        self.handed.append(len(obstacles))
+        return np.array([0.5, 0.0])
+
+
+@pytest.mark.parametrize("memory", [0.0, 1.0])
+def test_simulator_hands_the_victim_what_it_remembers(memory):
+    """The idle attacker stands at (2, 0.5); the victim passes it along y = 0. It leaves the
+    +-75 deg sector once atan2(0.5, 2 - x) > 75 deg, at x = 2 - 0.5 / tan(75 deg) = 1.866 m, and
+    is handed on for ``memory`` s (10 control periods a second) after that."""
+    sc = load_scenario("paper-sim", ["victim.start=[0.0, 0.0]", "victim.heading_deg=0.0",
+                                     "attacker.start=[2.0, 0.5]", "timing.max_steps=80",
+                                     f"victim.obstacle_memory={memory}"])
+    victim = CountingVictim()
+    Simulator(sc, victim, seed=0).run()
+    x = 0.05 * np.arange(80)  # the victim's x at step k (0.5 m/s, T = 0.1 s)
+    seen = np.degrees(np.arctan2(0.5, 2.0 - x)) <= 75.0
+    last = int(np.flatnonzero(seen)[-1])  # the last step the attacker is in the sector
+    assert seen[:last + 1].all() and x[last] < 2 - 0.5 / math.tan(math.radians(75)) < x[last + 1]
+    kept = last + int(round(memory / 0.1))
+    np.testing.assert_array_equal(victim.handed, (np.arange(80) <= kept).astype(int))
 
 
 class StillVictim:

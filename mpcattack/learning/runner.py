@@ -110,7 +110,8 @@ def learn(
             traj.save(checkpoint)
     log = ExcitationLog.from_dict(traj.meta["excitation_log"])
     data = build_dataset(traj, log, scenario, kinematics)
-    info = {"scenario": scenario.name, "victim": victim_name,
+    info = {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
+            "victim": victim_name,
             "seed": seed, "n_samples": int(len(data.q_in)),
             "sensor_sigma": scenario.sensor.noise_sigma}
 

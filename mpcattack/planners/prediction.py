@@ -147,7 +147,8 @@ class Predictor(BatchPredictor):
 class VictimOracle(BatchPredictor):
     """The true victim as the predictor: an upper bound for studies, never for an attack run
     that claims to be learned. Each row is the victim stepped for one sensor period against an
-    attacker at ``p_a`` (and the static obstacles), exactly as the simulator steps it."""
+    attacker at ``p_a`` (and the static obstacles), exactly as the simulator steps it, but
+    from the present alone: a victim's ``obstacle_memory`` is not replayed."""
 
     def __init__(self, scenario: Scenario, victim: Victim) -> None:
         self.sc, self.victim = scenario, victim

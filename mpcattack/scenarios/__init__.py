@@ -1,6 +1,12 @@
 """Scenario files (TOML) loaded into frozen, validated dataclasses; presets ship in the package."""
 
-from mpcattack.scenarios.loader import PRESETS, list_presets, load_scenario, parse_scenario
+from mpcattack.scenarios.loader import (
+    PRESETS,
+    apply_overrides,
+    list_presets,
+    load_scenario,
+    parse_scenario,
+)
 from mpcattack.scenarios.model import (
     APFConfig,
     AttackConfig,
@@ -26,6 +32,7 @@ __all__ = [
     "SensorConfig",
     "Timing",
     "VictimConfig",
+    "apply_overrides",
     "list_presets",
     "load_scenario",
     "parse_scenario",

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
+from collections.abc import Sequence
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -200,6 +203,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     alpha = t.angle_range_deg("detection_angle_deg")
     goal_tol = t.number("goal_tolerance", gt=0)
     body = t.number("radius", ge=0, lt=radius_d)
+    memory = t.number("obstacle_memory", ge=0, le=3600, default=0.0)
     if _distance(start, goal) <= goal_tol:
         raise InputError(
             f"victim.goal: must be farther than victim.goal_tolerance ({goal_tol:g}) "
@@ -208,7 +212,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     dwa = _dwa(t.table("dwa", required=False), v_max, w_max, radius_d)
     apf = _apf(t.table("apf", required=False), v_max)
     victim = VictimConfig(
-        kind, start, heading, goal, v_max, w_max, radius_d, alpha, goal_tol, body, dwa, apf
+        kind, start, heading, goal, v_max, w_max, radius_d, alpha, goal_tol, body, dwa, apf,
+        memory,
     )
     t.finish()
 
@@ -292,8 +297,36 @@ def list_presets() -> dict[str, str]:
     return {name: load_scenario(name).description for name in PRESETS}
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a preset by name or a TOML file by path; raises :class:`InputError` on bad input."""
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """A copy of the parsed TOML ``data`` with each ``KEY=VALUE`` of ``overrides`` set.
+
+    KEY is a dotted field (``victim.dwa.heading_weight``); VALUE is read as a TOML value
+    (``0.2``, ``true``, ``[1, 2]``, ``"apf"``), and as a string when it is not one. The result
+    is checked by :func:`parse_scenario` like any file, so a misspelt KEY is an unknown field.
+    """
+    out = copy.deepcopy(data)
+    for text in overrides:
+        key, sep, value = (part.strip() for part in text.partition("="))
+        if not sep or not key or not value:
+            raise InputError(f"--set: must be KEY=VALUE, e.g. victim.obstacle_memory=1.0 "
+                             f"(got {text!r})")
+        try:
+            parsed = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            parsed = value
+        *tables, last = key.split(".")
+        node = out
+        for i, name in enumerate(tables):
+            node = node.setdefault(name, {})
+            if not isinstance(node, dict):
+                raise InputError(f"--set {key}: {'.'.join(tables[:i + 1])} is not a table")
+        node[last] = parsed
+    return out
+
+
+def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Load a preset by name or a TOML file by path, with ``overrides`` (``KEY=VALUE`` texts,
+    :func:`apply_overrides`) set; raises :class:`InputError` on bad input."""
     path = Path(name_or_path)
     if str(name_or_path) in PRESETS:
         text = resources.files("mpcattack.scenarios").joinpath(f"presets/{name_or_path}.toml")
@@ -308,4 +341,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = tomllib.loads(content)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"scenario: {source} is malformed TOML ({exc})") from None
-    return parse_scenario(data, source)
+    if not overrides:
+        return parse_scenario(data, source)
+    scenario = parse_scenario(apply_overrides(data, overrides), source)
+    return replace(scenario, overrides=tuple(overrides))

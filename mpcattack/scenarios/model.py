@@ -68,6 +68,9 @@ class VictimConfig:
     radius: float  # body radius, length
     dwa: DWAConfig
     apf: APFConfig
+    # s: how long an obstacle that left the sector is still avoided where it was last seen (a
+    # costmap's persistence, beyond the paper); 0: only what is in A_d now (the paper)
+    obstacle_memory: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -119,3 +122,4 @@ class Scenario:
     attack: AttackConfig
     learning: LearningConfig
     obstacles: tuple[Obstacle, ...]
+    overrides: tuple[str, ...] = ()  # the KEY=VALUE changes made to the file when loaded

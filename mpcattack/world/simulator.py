@@ -11,7 +11,7 @@ from mpcattack.scenarios.model import Point, Scenario
 from mpcattack.victims.base import Victim, VictimState
 from mpcattack.world.attacker import apply_move
 from mpcattack.world.kinematics import holonomic_step, unicycle_step
-from mpcattack.world.perception import perceived
+from mpcattack.world.perception import ObstacleMemory
 from mpcattack.world.sensor import PositionSensor
 from mpcattack.world.trajectory import Trajectory
 
@@ -27,12 +27,14 @@ class Simulator:
     """Runs ``victim`` against ``planner`` in ``scenario``.
 
     The victim perceives the static obstacles and the attacker (a disc of the attacker's
-    radius) only inside its detection sector. Per step: sensor sample -> planner move ->
-    victim control from the state at k -> both bodies advance, the attacker's step clipped to
-    mu, to eta from the victim's new position and out of static obstacles. The run stops when
-    the victim reaches the trap (if one is given) or its goal, when the planner says it is
-    ``done``, or after ``max_steps``. With ``restart_at_goal`` a victim that reaches its goal is
-    put back at its start (a new trial, as the paper repeats trials while learning).
+    radius) only inside its detection sector (and, with ``victim.obstacle_memory``, where it
+    saw them there a short while ago: :class:`ObstacleMemory`). Per step: sensor sample ->
+    planner move -> victim control from the state at k -> both bodies advance, the attacker's
+    step clipped to mu, to eta from the victim's new position and out of static obstacles. The
+    run stops when the victim reaches the trap (if one is given) or its goal, when the planner
+    says it is ``done``, or after ``max_steps``. With ``restart_at_goal`` a victim that reaches
+    its goal is put back at its start (a new trial, as the paper repeats trials while
+    learning).
     """
 
     def __init__(
@@ -59,6 +61,7 @@ class Simulator:
         statics = static_obstacles(sc)
         goal = np.asarray(vc.goal, dtype=float)
         victim.reset(vc, dt)
+        memory = ObstacleMemory(vc)
         self.planner.reset(sc, self.knowledge)
 
         state = self.initial_state()
@@ -76,9 +79,8 @@ class Simulator:
                 obs.append(z)
             command = self.planner.step(Observation(k, k * dt, z, p_a.copy(), trial))
 
-            seen = perceived(
-                np.vstack([statics, [*p_a, ac.radius]]), state.position, state.heading, vc
-            )
+            seen = memory(k * dt, np.vstack([statics, [*p_a, ac.radius]]), state.position,
+                          state.heading)
             control = np.asarray(victim.step(state, seen), dtype=float)
             state = self._advance(state, control, dt)
 
@@ -106,6 +108,7 @@ class Simulator:
                 trial += 1
                 state = self.initial_state()
                 victim.reset(vc, dt)
+                memory.reset()
                 poses[-1] = [*state.position, state.heading]
             trials.append(trial)
             if getattr(self.planner, "done", False):
