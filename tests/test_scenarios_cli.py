@@ -122,6 +122,11 @@ def _drop_line(tmp_path, prefix):
 
 
 # name -> (arguments after "simulate" given tmp_path, substrings the error line must contain)
+def _set(text: str):
+    """Arguments giving paper-sim one ``--set`` override."""
+    return lambda tmp_path: ["paper-sim", "--set", text]
+
+
 BAD = {
     "missing_goal": (
         lambda t: _drop_line(t, "goal = [12.0, 12.0]"),
@@ -174,23 +179,23 @@ BAD = {
         ["learning.smoother_accel", "> 0", "-0.5"],
     ),
     "set_negative_memory": (
-        lambda t: ["paper-sim", "--set", "victim.obstacle_memory=-1"],
+        _set("victim.obstacle_memory=-1"),
         ["victim.obstacle_memory", ">= 0 and <= 3600", "-1"],
     ),
     "set_misspelt_field": (
-        lambda t: ["paper-sim", "--set", "victim.dwa.heading_wieght=0.2"],
+        _set("victim.dwa.heading_wieght=0.2"),
         ["victim.dwa.heading_wieght", "unknown field"],
     ),
     "set_without_value": (
-        lambda t: ["paper-sim", "--set", "victim.obstacle_memory"],
+        _set("victim.obstacle_memory"),
         ["--set", "KEY=VALUE", "victim.obstacle_memory"],
     ),
     "set_into_a_number": (
-        lambda t: ["paper-sim", "--set", "victim.max_speed.x=1"],
+        _set("victim.max_speed.x=1"),
         ["--set victim.max_speed.x", "victim.max_speed is not a table"],
     ),
     "set_breaks_a_cross_field_rule": (
-        lambda t: ["paper-sim", "--set", "attacker.safety_distance=3"],
+        _set("attacker.safety_distance=3"),
         ["attacker.safety_distance", "< victim.detection_radius (2.5)", "3"],
     ),
 }
