@@ -1,5 +1,6 @@
 """The diagnostic studies' helpers on hand-built inputs: the attack trace's geometry, the
-learning-data summary's persistence and band counts, and the planner comparison's options."""
+learning-data summary's persistence and band counts, and the planner comparison's options
+and scenario overrides."""
 
 from __future__ import annotations
 
@@ -88,6 +89,20 @@ def test_planner_options_are_common_or_scoped_to_one_planner():
     assert compare_study.option_text({p: {} for p in planners}) == ""
     with pytest.raises(InputError, match="^--planner-option mpc-p1:lead: 'mpc-p1' is not one of"):
         compare_study.options_by_planner(["mpc-p1:lead=1"], planners)
+
+
+def test_a_study_run_takes_the_set_overrides_and_records_them(dwa_learning, tmp_path):
+    """``--set timing.max_steps=40``: 40 periods (4 s at 0.6 m/s) cannot bring the victim to its
+    goal 17 m away, nor to the trap, so the run must end at the step limit, on step 40."""
+    model = dwa_learning.model.save(tmp_path / "model.npz")
+    out = tmp_path / "study"
+    out.mkdir()
+    args = ("paper-sim", "dwa", str(model), "sha", None, "simple", (5.0, 12.0), 0, out)
+    got = compare_study.run_case(*args, overrides=("timing.max_steps=40",))
+    assert "error" not in got and got["scenario_overrides"] == ["timing.max_steps=40"]
+    assert got["outcome"] == "max_steps" and got["steps"] == 40
+    full = compare_study.run_case(*args[:-1], tmp_path)  # no --set: the preset's 3000 steps
+    assert full["scenario_overrides"] == [] and full["steps"] > 40
 
 
 tracker_study = load_study("tracker_error")
