@@ -77,17 +77,18 @@ class RecordedSolver:
         self.calls.append(kwargs)
         return self.solver(**kwargs)
 
-    def replay(self, i: int) -> bool:
-        """Solve call i again with its recorded arguments; True if it converged."""
-        self.solver(**self.calls[i])
-        return bool(self.solver.stats()["success"])
+    def replayer(self, solver=None):
+        """``replay(i)``: solve call i again, True if it converged. By default through the
+        recorded solver with all the recorded arguments; through another ``solver`` of the same
+        NLP from call i's start and parameters only (the duals are the recorded solver's)."""
+        target = self.solver if solver is None else solver
 
-    def replayer(self, solver):
-        """``replay(i)`` through another solver of the same NLP, from call i's start (no
-        duals)."""
         def replay(i: int) -> bool:
-            solver(**{k: v for k, v in self.calls[i].items() if not k.startswith("lam")})
-            return bool(solver.stats()["success"])
+            args = self.calls[i]
+            if solver is not None:
+                args = {k: v for k, v in args.items() if not k.startswith("lam")}
+            target(**args)
+            return bool(target.stats()["success"])
         return replay
 
     def stats(self):
@@ -268,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
           f"per state each contender in turn: mpc-p1's solver calls replayed with their "
           f"recorded start and duals, do-mpc's make_step")
     replayed = {label: agent for label, agent in agents.items() if label in REPLAYED}
-    contenders = {f"{label} nlpsol call": agent._solver.replay
+    contenders = {f"{label} nlpsol call": agent._solver.replayer()
                   for label, agent in replayed.items()}
     if "mpc-p1 ipopt" in agents and p1 is agents.get("mpc-p1"):
         contenders["mpc-p1 ipopt, same starts"] = p1._solver.replayer(

@@ -40,7 +40,7 @@ class ObstacleMemory:
         self.reset()
 
     def reset(self) -> None:
-        self._sightings: list[tuple[float, NDArray[np.float64]]] = []
+        self._seen = np.zeros((0, 4))  # sightings: time (s), x, y, radius
 
     def __call__(self, time: float, obstacles: NDArray[np.float64],
                  position: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
@@ -48,12 +48,12 @@ class ObstacleMemory:
         now = perceived(obstacles, position, heading, self.config)
         if self.seconds <= 0:
             return now
-        # a sighting the sector covers now is cleared for good (seen empty, or seen again)
-        self._sightings = [(t, rows[~_inside(rows, position, heading, self.config)])
-                           for t, rows in self._sightings
-                           if time - t <= self.seconds + 1e-9 and len(rows)]
-        kept = [rows for _, rows in self._sightings if len(rows)]
-        self._sightings.append((time, now))
-        if not kept:
+        old = self._seen
+        keep = time - old[:, 0] <= self.seconds + 1e-9
+        if len(old):  # a sighting the sector covers now is cleared (seen empty, or seen again)
+            keep &= ~_inside(old[:, 1:], position, heading, self.config)
+        kept = old[keep, 1:]
+        self._seen = np.vstack([old[keep], np.column_stack([np.full(len(now), time), now])])
+        if not len(kept):
             return now
-        return np.unique(np.vstack([now, *kept]), axis=0)
+        return np.unique(np.vstack([now, kept]), axis=0)
