@@ -10,7 +10,9 @@ import json
 import sys
 from pathlib import Path
 
+from mpcattack import progress
 from mpcattack.errors import InputError, LearningFailed
+from mpcattack.provenance import provenance, summary
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,7 +43,9 @@ def _print(result: dict, as_json: bool) -> None:
     else:
         width = max(len(k) for k in result)
         for key, value in result.items():
-            if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            if key == "provenance":
+                print(f"{key:<{width}}  {summary(value)} (all of it in --json)")
+            elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
                 print(key)  # a list of records (refine's episodes, rounds): one line each
                 for row in value:
                     print("  " + ", ".join(f"{k} {_short(v)}" for k, v in row.items()))
@@ -83,7 +87,7 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     result["trajectory"] = str(traj.save(out / "trajectory.npz"))
     plot_run(traj, scenario, out / "run.png")
     result["figure"] = str(out / "run.png")
-    return result
+    return {**result, "provenance": provenance()}
 
 
 def cmd_learn(args: argparse.Namespace) -> dict:
@@ -98,7 +102,7 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
                    seed=args.seed, progress=not args.json,
-                   checkpoint=excitation_path(out))
+                   checkpoint=excitation_path(out), n_jobs=args.jobs)
     model_path = result.model.save(out)
     oracle_file = result.oracle_model.save(oracle_path(out))
     result.trajectory.meta["victim"] = spec
@@ -139,12 +143,14 @@ def cmd_refine(args: argparse.Namespace) -> dict:
                     traps, episodes=args.episodes, rounds=args.rounds,
                     seed=args.seed, planner_options=options,
                     progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"),
-                    n_jobs=args.jobs)
+                    n_jobs=args.jobs, episode_budget=args.episode_budget,
+                    sample_budget=args.sample_budget)
     path = result.model.save(out)
     return {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
             "victim": spec, "planner": args.planner,
             "base_model": str(args.model), "base_samples": len(data.q_in),
-            "episodes": result.episodes, "rounds": result.rounds, "model": str(path)}
+            "episodes": result.episodes, "rounds": result.rounds, "model": str(path),
+            "provenance": provenance()}
 
 
 def cmd_attack(args: argparse.Namespace) -> dict:
@@ -168,7 +174,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
         cmd_learn(argparse.Namespace(scenario=args.scenario, overrides=args.overrides,
                                      victim=spec, samples=None,
                                      sigma=None, seed=args.seed, out=str(model_path),
-                                     json=True))
+                                     jobs=1, json=True))
     else:
         model_path = Path(args.model)
     if args.oracle:
@@ -260,11 +266,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=_at_least(float, 0.0),
                    help="sensor noise per axis (default: the scenario's)")
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
+    p.add_argument("--jobs", type=_at_least(int, 1), default=1,
+                   help="processes for the cross-validated model selections (default 1)")
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print the learning metrics as JSON")
     p.set_defaults(func=cmd_learn)
 
     from mpcattack.planners import PLANNERS
+    from mpcattack.refinement import EPISODE_BUDGET, SAMPLE_BUDGET
 
     p = sub.add_parser("refine", help="attack episodes with a learned model, then refit f^ on "
                                       "J plus their samples (beyond the paper)")
@@ -285,6 +294,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "studies' evaluation seeds)")
     p.add_argument("--jobs", type=_at_least(int, 1), default=1,
                    help="processes for each refit's cross-validated grid search (default 1)")
+    p.add_argument("--episode-budget", type=_at_least(int, 1), default=EPISODE_BUDGET,
+                   help="at most this many samples from one episode, thinned evenly in time "
+                        f"(default {EPISODE_BUDGET})")
+    p.add_argument("--sample-budget", type=_at_least(int, 1), default=SAMPLE_BUDGET,
+                   help="at most this many samples in a refit, J included (default "
+                        f"{SAMPLE_BUDGET})")
     _attack_options(p)
     p.add_argument("--out", required=True, help="refined model file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -337,6 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(join_coordinates(sys.argv[1:] if argv is None
                                                            else list(argv)))
+        progress.enable(not getattr(args, "json", False))
         result = args.func(args)
     except InputError as exc:
         print(f"mpcattack: error: {exc}", file=sys.stderr)

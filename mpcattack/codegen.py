@@ -23,6 +23,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from mpcattack import progress
+
 FLAGS = ("-O1", "-shared", "-fPIC")
 
 
@@ -53,8 +55,11 @@ def _shared_object(generate, stem: str) -> Path:
         if target.exists():
             return target
         built = work / f"{stem}.so"
-        done = subprocess.run([compiler, *FLAGS, name, "-o", built.name, "-lm"], cwd=work,
-                              capture_output=True, text=True)
+        with progress.bar(1, f"compiling {stem} ({len(source) // 1024} kB of C, once per "
+                             "model)") as bar:
+            done = subprocess.run([compiler, *FLAGS, name, "-o", built.name, "-lm"], cwd=work,
+                                  capture_output=True, text=True)
+            bar.update()
         if done.returncode != 0:
             tail = done.stderr.strip().splitlines()[-1:] or ["(no output)"]
             raise CodegenError(f"codegen: {compiler} failed on {name}: {tail[0]}")

@@ -13,6 +13,7 @@ from mpcattack.errors import InputError
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
 from mpcattack.planners import Knowledge, make_planner
+from mpcattack.provenance import provenance
 from mpcattack.scenarios.loader import check_trap
 from mpcattack.scenarios.model import Scenario
 from mpcattack.victims.base import Victim
@@ -108,7 +109,8 @@ def run_attack(
     """The closed loop of ``planner`` against ``victim``; metrics as ``attack_metrics``."""
     trap = np.asarray(trap, dtype=float)
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
-    traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(max_steps)
+    traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(
+        max_steps, desc=f"attack ({agent.name}, control periods)")
     label = agent.name + (" (oracle victim)" if knowledge.predictor is not None
                           else " (oracle)" if knowledge.oracle else "")
     traj.meta.update(planner=label, attack_start=agent.attack_start)
@@ -122,5 +124,6 @@ def run_attack(
         entry_rule=agent.entry_rule, start_lead=agent.start_lead, reentries=agent.reentries,
         **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median")
            if hasattr(agent, k)},
+        provenance=provenance(),
     )
     return AttackResult(traj, metrics)

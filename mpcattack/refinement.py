@@ -10,6 +10,13 @@ refits f^ on J plus every episode so far. What the attacker inferred about the v
 alpha^, p^_g) is kept. The episodes use their own seeds, so a study's evaluation seeds stay
 unseen.
 
+The refit's cost is bounded whatever an episode does: a victim that escapes and drives home
+with the attacker in sight yields thousands of samples, and an SVR fit grows faster than
+linearly in them. Each episode adds at most ``episode_budget`` samples and the refit set (J plus
+every episode) holds at most ``sample_budget``; a longer record is thinned evenly in time
+(:func:`thin`), which loses little because samples 0.1 s apart are strongly correlated
+(docs/decisions/refit-budget.md).
+
 ``checkpoint`` (an ``.npz``) keeps each finished episode's samples: an interrupted refinement
 resumes from it, refitting the earlier rounds' models (deterministic) instead of re-running their
 episodes.
@@ -33,6 +40,21 @@ from mpcattack.learning.model import AvoidanceModel
 from mpcattack.scenarios.model import Scenario
 from mpcattack.victims.base import Victim
 
+EPISODE_BUDGET = 100  # samples one episode may add to the refit set
+SAMPLE_BUDGET = 800  # samples of the whole refit set (J plus the episodes)
+
+
+def thin(n: int, budget: int) -> NDArray[np.int64]:
+    """Indices of at most ``budget`` of ``n`` time-ordered samples, evenly spaced, the first
+    and the last kept (all of them when ``n <= budget``)."""
+    if n <= budget:
+        return np.arange(n, dtype=np.int64)
+    if budget <= 0:
+        return np.empty(0, dtype=np.int64)
+    if budget == 1:
+        return np.zeros(1, dtype=np.int64)
+    return np.round(np.linspace(0, n - 1, budget)).astype(np.int64)
+
 
 @dataclass
 class RefinementResult:
@@ -42,12 +64,14 @@ class RefinementResult:
 
 
 def refit(model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, info: dict,
-          param_grid: dict | None = None, n_jobs: int | None = None) -> AvoidanceModel:
+          param_grid: dict | None = None, n_jobs: int | None = None,
+          verbose: bool = False) -> AvoidanceModel:
     """A new f^ on ``q_in`` (n, 6), ``q_out`` (n, 2) with ``model``'s inferred D^, alpha^, p^_g,
-    sensor period, kinematics, cross-validation seed and (unless given) hyperparameter grid;
-    ``n_jobs`` processes for the grid search (the same fit, sooner)."""
+    sensor period, kinematics, cross-validation seed, solver tolerance and (unless given)
+    hyperparameter grid; ``n_jobs`` processes for the grid search (the same fit, sooner)."""
     return AvoidanceModel(
         param_grid=dict(param_grid or model.param_grid), cv=model.cv, n_jobs=n_jobs,
+        verbose=verbose, svr_tol=model.svr_tol, tie_band=model.tie_band,
         random_state=model.random_state, kinematics=model.kinematics,
         detection_radius=model.detection_radius, detection_angle=model.detection_angle,
         goal=model.goal, sensor_period=model.sensor_period, info=info,
@@ -86,16 +110,23 @@ def refine(
     rounds: int = 1, seed: int = 1000, planner_options: dict | None = None,
     progress: bool = True, checkpoint: str | Path | None = None,
     param_grid: dict | None = None, n_jobs: int | None = None,
+    episode_budget: int = EPISODE_BUDGET, sample_budget: int = SAMPLE_BUDGET,
 ) -> RefinementResult:
     """``rounds`` rounds of ``episodes`` attack episodes per trap with ``planner``, each round
     followed by a refit on J (``q_in``, ``q_out``: the samples ``model`` was fitted on) plus
     all episodes so far. Episode i of a round on any trap uses seed ``seed + i`` (the same
     seeds every round: the victim's missions differ because the model does). ``param_grid``:
     the refits' hyperparameter grid (default: ``model``'s); ``n_jobs``: processes for each
-    refit's grid search.
+    refit's grid search. ``episode_budget``, ``sample_budget``: at most this many samples from
+    one episode, and in the refit set (J first; the episodes' share thinned evenly).
     """
     if episodes < 1 or rounds < 1:
         raise InputError(f"episodes, rounds: must be integers >= 1 (got {episodes}, {rounds})")
+    if episode_budget < 1:
+        raise InputError(f"--episode-budget: must be an integer >= 1 (got {episode_budget})")
+    if sample_budget <= len(q_in):
+        raise InputError(f"--sample-budget: must be an integer > {len(q_in)}, the samples of "
+                         f"J (got {sample_budget})")
     if model.detection_radius is None or model.detection_angle is None or model.goal is None:
         raise InputError("model: lacks D^, alpha^ or the goal (was it made by mpcattack learn?)")
     base_in, base_out = np.asarray(q_in, dtype=float), np.asarray(q_out, dtype=float)
@@ -105,6 +136,7 @@ def refine(
              "victim": getattr(victim, "name", type(victim).__name__), "planner": planner,
              "traps": [list(map(float, t)) for t in traps], "seed": seed,
              "options": options, "grid": param_grid}
+    # the checkpoint keeps every episode's raw samples, so the budgets are not part of its key
     key = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
     path = None if checkpoint is None else Path(checkpoint)
     done = _load_checkpoint(path, key)
@@ -114,7 +146,6 @@ def refine(
     gathered_in, gathered_out = [base_in], [base_out]
     current = model
     for r in range(rounds):
-        added = 0
         for trap in traps:
             for i in range(episodes):
                 name = f"r{r}-t{trap[0]:g}_{trap[1]:g}-e{i}"
@@ -135,17 +166,23 @@ def refine(
                 if len(qi):  # how well the model that drove the episode predicted it
                     err = current.predict(qi)[:, 1] - qo[:, 1]
                     row = {**row, "delta_theta_rmse": float(np.sqrt(np.mean(err**2)))}
-                result.episodes.append(row)
-                gathered_in.append(qi)
-                gathered_out.append(qo)
-                added += len(qi)
+                keep = thin(len(qi), episode_budget)
+                result.episodes.append({**row, "kept": int(len(keep))})
+                gathered_in.append(qi[keep])
+                gathered_out.append(qo[keep])
                 bar.update()
-        all_in, all_out = np.vstack(gathered_in), np.vstack(gathered_out)
+        pool_in, pool_out = np.vstack(gathered_in[1:]), np.vstack(gathered_out[1:])
+        keep = thin(len(pool_in), sample_budget - len(base_in))
+        added = int(len(keep))
+        all_in = np.vstack([base_in, pool_in[keep]])
+        all_out = np.vstack([base_out, pool_out[keep]])
         current = refit(model, all_in, all_out,
                         {**model.info, "refined": {"planner": planner, "round": r + 1,
                                                    "episodes": len(result.episodes),
-                                                   "seed": seed, "options": options}},
-                        param_grid, n_jobs)
+                                                   "seed": seed, "options": options,
+                                                   "episode_budget": episode_budget,
+                                                   "sample_budget": sample_budget}},
+                        param_grid, n_jobs, verbose=progress)
         result.rounds.append({"round": r, "n_samples": int(len(all_in)),
                               "episode_samples": added,
                               "n_support_vectors": current.n_support_vectors,

@@ -29,3 +29,23 @@ def run_cli(args: list[str], cwd: Path, timeout: float = 120) -> subprocess.Comp
                                                         os.environ.get("PYTHONPATH", "")])}
     return subprocess.run([sys.executable, "-m", "mpcattack", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)
+
+
+def check_provenance(record: dict) -> None:
+    """A provenance record (``mpcattack.provenance``): the versions of the packages behind the
+    numbers, and each BLAS library with its kernel and threads, as threadpoolctl sees them."""
+    import numpy as np
+    from threadpoolctl import threadpool_info
+
+    assert record["packages"]["numpy"] == np.__version__
+    assert record["packages"]["mpcattack"] and record["packages"]["scikit-learn"]
+    # libraries load as they are first used (scipy's BLAS with scipy.linalg), so the record
+    # holds those loaded when it was made, numpy's among them
+    seen = {(os.path.basename(p["filepath"]), p.get("architecture"))
+            for p in threadpool_info() if p["user_api"] == "blas"}
+    recorded = {(b["library"], b["architecture"]) for b in record["blas"]}
+    numpy_blas = {lib for lib, _ in seen if "openblas64" in lib or "numpy" in lib}
+    assert recorded and recorded <= seen
+    assert numpy_blas <= {lib for lib, _ in recorded}, (numpy_blas, recorded)
+    assert all(b["num_threads"] >= 1 for b in record["blas"])
+    assert record["python"] and record["cpu"] and "environment" in record

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_checks import check_error, run_cli
+from cli_checks import check_error, check_provenance, run_cli
 
 from mpcattack.cli import _planner_options, build_parser, join_coordinates, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
@@ -23,7 +23,7 @@ KEYS = {
     "success", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
     "active_steps", "active_ratio", "attacker_travel", "min_distance", "eta_violations",
     "collisions", "plan_ms_median", "plan_ms_p95", "solver_failures", "planner", "victim", "trap",
-    "seed",
+    "seed", "provenance",
 }
 
 
@@ -250,6 +250,7 @@ def _check_outputs(result: dict, out: Path, scenario) -> Trajectory:
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     saved = json.loads((out / "metrics.json").read_text())
     assert saved.keys() == result.keys()
+    check_provenance(saved["provenance"])
     traj = Trajectory.load(traj_path)
     assert result["steps"] == traj.steps and result["horizon"] == traj.steps - result[
         "attack_start"]

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 from sklearn.compose import TransformedTargetRegressor
+from sklearn.model_selection import GridSearchCV, KFold
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
@@ -218,9 +219,35 @@ def test_predict_equals_independent_sklearn_fit(model, data, test_q):
         assert set(hp) == {"C", "epsilon", "gamma"}
         assert all(hp[k] in GRID[k] for k in hp)
         ref = TransformedTargetRegressor(
-            make_pipeline(StandardScaler(), SVR(kernel="rbf", **hp)), transformer=StandardScaler()
+            make_pipeline(StandardScaler(), SVR(kernel="rbf", tol=model.svr_tol, **hp)),
+            transformer=StandardScaler(),
         ).fit(feature_map(q), y[:, j]).predict(feature_map(test_q))
         np.testing.assert_allclose(pred[:, j], ref, rtol=0, atol=1e-8)
+
+
+def test_model_selection_is_sklearns_grid_search(model, data):
+    """The selection is GridSearchCV's: the same folds, mean fold MSE, the first best."""
+    q, y = data
+    x = StandardScaler().fit_transform(feature_map(q))
+    folds = KFold(model.cv, shuffle=True, random_state=model.random_state)
+    for j, hp in enumerate(model.hyperparameters_):
+        yz = StandardScaler().fit_transform(y[:, j : j + 1]).ravel()
+        search = GridSearchCV(SVR(kernel="rbf", tol=model.svr_tol), GRID, cv=folds,
+                              scoring="neg_mean_squared_error").fit(x, yz)
+        assert hp == {k: float(v) for k, v in search.best_params_.items()}
+
+
+def test_a_tight_dual_makes_the_fit_continuous_in_the_data(data, test_q):
+    """Data moved by 1e-9 (the size by which another BLAS kernel under the smoother moves J)
+    move a fit solved to svr_tol by little more than the solver's own tolerance: libsvm stops
+    when no KKT condition of the standardised problem is violated by more than tol, so each
+    fit's predictions lie within a few tol of the optimum's (in units of each output's std)."""
+    q, y = data
+    moved = q + 1e-9 * np.random.default_rng(5).standard_normal(q.shape)
+    fits = [AvoidanceModel(param_grid=GRID).fit(a, y) for a in (q, moved)]
+    gap = np.abs(fits[0].predict(test_q) - fits[1].predict(test_q)).max(axis=0)
+    assert fits[0].hyperparameters_ == fits[1].hyperparameters_
+    assert np.all(gap <= 10 * fits[0].svr_tol * y.std(axis=0)), gap / y.std(axis=0)
 
 
 def test_model_learns_the_map(model, test_q):

@@ -8,10 +8,11 @@ import json
 
 import numpy as np
 import pytest
-from cli_checks import check_error
+from cli_checks import check_error, check_provenance
 
 import mpcattack.refinement as refinement
 from mpcattack.cli import main
+from mpcattack.errors import InputError
 from mpcattack.experiment import excitation_path
 from mpcattack.learning.dataset import episode_samples
 from mpcattack.learning.model import AvoidanceModel
@@ -58,16 +59,19 @@ def test_refine_refits_on_J_plus_the_episode_and_resumes(dwa_learning, tmp_path,
     (episode,) = first.episodes
     (rnd,) = first.rounds
     assert episode["seed"] == 1000 and episode["trap"] == list(TRAP) and episode["samples"] > 0
-    assert rnd["n_samples"] == len(data.q_in) + episode["samples"]
+    keep = refinement.thin(episode["samples"], refinement.EPISODE_BUDGET)
+    assert episode["kept"] == len(keep) == min(episode["samples"], refinement.EPISODE_BUDGET)
+    assert rnd["n_samples"] == len(data.q_in) + episode["kept"]
     assert 0 < episode["delta_theta_rmse"] < 0.1  # rad per period; |delta_theta| <= 0.1 here
     m = first.model
     assert (m.detection_radius, m.detection_angle, m.goal) == (
         base.detection_radius, base.detection_angle, base.goal)
-    # the refit is exactly a fit on J plus the episode's samples
+    # the refit is exactly a fit on J plus the episode's samples, thinned to the budget
     with np.load(ckpt) as saved:
         qi, qo = saved["r0-t-10_15-e0/q_in"], saved["r0-t-10_15-e0/q_out"]
-    assert len(qi) == episode["samples"]
-    again = refit(base, np.vstack([data.q_in, qi]), np.vstack([data.q_out, qo]), {}, GRID)
+    assert len(qi) == episode["samples"]  # the checkpoint keeps every sample
+    again = refit(base, np.vstack([data.q_in, qi[keep]]), np.vstack([data.q_out, qo[keep]]), {},
+                  GRID)
     assert again.hyperparameters_ == [GRID_POINT, GRID_POINT]
     probe = np.vstack([data.q_in[:20], qi[:20]])
     assert np.array_equal(again.predict(probe), m.predict(probe))
@@ -127,9 +131,10 @@ def test_refine_cli_writes_a_model_the_attack_reads(learned_files, dwa_learning,
     captured = capsys.readouterr()
     assert code == 0, captured.err
     result = json.loads(captured.out)
+    check_provenance(result["provenance"])
     assert result["base_samples"] == len(dwa_learning.dataset.q_in)
     (rnd,) = result["rounds"]
-    assert rnd["n_samples"] == result["base_samples"] + result["episodes"][0]["samples"]
+    assert rnd["n_samples"] == result["base_samples"] + result["episodes"][0]["kept"]
     assert (tmp_path / "refined-episodes.npz").is_file()
     refined = AvoidanceModel.load(out)
     assert refined.hyperparameters_ == [GRID_POINT, GRID_POINT]
@@ -155,3 +160,61 @@ def test_plain_output_prints_records_one_per_line(capsys):
                                               {"round": 1, "path_ratio": 2.0}]}, False)
     assert capsys.readouterr().out == ("planner   mpc-p1\nepisodes\n  round 0, path_ratio 1.331\n"
                                        "  round 1, path_ratio 2\n")
+
+
+def test_thin_keeps_evenly_spaced_samples_with_both_ends():
+    np.testing.assert_array_equal(refinement.thin(10, 4), [0, 3, 6, 9])
+    np.testing.assert_array_equal(refinement.thin(2044, 3), [0, 1022, 2043])
+    np.testing.assert_array_equal(refinement.thin(5, 10), np.arange(5))  # under budget: all
+    assert len(refinement.thin(2044, 400)) == 400
+    assert np.all(np.diff(refinement.thin(2044, 400)) >= 5)  # 2043 / 399 = 5.12 apart
+
+
+def test_the_refit_set_is_bounded_whatever_an_episode_yields(dwa_learning, monkeypatch):
+    """An escaped victim's episode yields thousands of samples; the refit sees at most the
+    episode budget of each, and at most the sample budget in all (J whole, then the
+    episodes' share thinned evenly)."""
+    data, base = dwa_learning.dataset, dwa_learning.model
+    sizes = iter([30, 2044, 500])  # a short episode, an escape, a long one
+    rng = np.random.default_rng(0)
+    made = []
+
+    class Episode:
+        trajectory = None
+        metrics = {"success": False, "path_ratio": 1.0, "outcome": "goal"}
+
+    def fake_samples(*args):
+        n = next(sizes)
+        rows = rng.integers(0, len(data.q_in), n)  # real samples, in a known order
+        made.append(rows)
+        return data.q_in[rows], data.q_out[rows]
+
+    fitted = {}
+
+    def spy_refit(model, q_in, q_out, info, param_grid=None, n_jobs=None, verbose=False):
+        fitted["q_in"], fitted["q_out"] = q_in, q_out
+        return base
+
+    monkeypatch.setattr(refinement, "run_attack", lambda *a, **k: Episode())
+    monkeypatch.setattr(refinement, "episode_samples", fake_samples)
+    monkeypatch.setattr(refinement, "refit", spy_refit)
+    j = len(data.q_in)
+    result = refine(base, data.q_in, data.q_out, load_scenario("paper-sim"), make_victim("dwa"),
+                    "simple", [TRAP], episodes=3, progress=False, episode_budget=200,
+                    sample_budget=j + 300)
+    assert [e["samples"] for e in result.episodes] == [30, 2044, 500]
+    assert [e["kept"] for e in result.episodes] == [30, 200, 200]
+    (rnd,) = result.rounds
+    assert rnd["n_samples"] == j + 300 and rnd["episode_samples"] == 300
+    # exactly J, then every kept sample of the pooled episodes thinned to 300, in order
+    pool = np.concatenate([r[refinement.thin(len(r), 200)] for r in made])
+    expected = np.concatenate([np.arange(j), pool[refinement.thin(len(pool), 300)]])
+    np.testing.assert_array_equal(fitted["q_in"], data.q_in[expected])
+    np.testing.assert_array_equal(fitted["q_out"], data.q_out[expected])
+
+
+def test_refine_budgets_below_J_are_refused(dwa_learning):
+    data, base = dwa_learning.dataset, dwa_learning.model
+    with pytest.raises(InputError, match="sample-budget"):
+        refine(base, data.q_in, data.q_out, load_scenario("paper-sim"), make_victim("dwa"),
+               "simple", [TRAP], sample_budget=len(data.q_in), progress=False)

@@ -1,7 +1,18 @@
 """``AvoidanceModel``: the learned avoidance map f^ (eq. 26), scikit-learn style.
 
 Features (``features.feature_map``) are standardised, each Q_out component is standardised and
-fitted by its own RBF ``SVR`` with C, epsilon and gamma chosen by seeded K-fold cross-validation.
+fitted by its own RBF ``SVR`` with C, epsilon and gamma chosen by seeded K-fold cross-validation
+over ``param_grid``. Two choices keep the fit from hinging on the last digits of the data (J
+computed under another BLAS kernel differs by up to 1e-9; docs/decisions/svr-fit-stability.md):
+
+- candidates whose mean fold MSE is within ``tie_band`` (relative) of the best are treated as
+  tied and the most regular of them is taken (smallest C, then smallest gamma, then largest
+  epsilon), since 5-fold CV cannot rank them and their order flipped with the kernel;
+- the chosen SVR is refitted on all data with its dual solved to ``svr_tol`` (1e-7, not
+  libsvm's 1e-3, which is kept for the many selection fits): a loosely solved dual depends on
+  the solver's path, and the two kernels' data gave other support vectors and predictions 1e-3
+  apart; solved tightly, they agree to about 1e-6.
+
 After fitting, the model *is* its RBF expansions with the scalers folded in
 (``y = sum_i a_i exp(-||w * (x - c_i)||^2) + b``), which is exactly ``SVR.predict``; ``predict``
 evaluates that expansion, so a saved and reloaded model predicts bit-identically. Files are npz
@@ -19,15 +30,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from joblib import Parallel, delayed
 from numpy.typing import ArrayLike, NDArray
 from sklearn.cluster import KMeans
-from sklearn.model_selection import GridSearchCV, KFold
+from sklearn.model_selection import KFold, ParameterGrid
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
 from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
 from mpcattack.errors import InputError
 from mpcattack.learning.features import FEATURES, Q_OUT, feature_map
+from mpcattack.provenance import provenance
 
 FORMAT_VERSION = 1
 DEFAULT_GRID = {
@@ -35,6 +49,23 @@ DEFAULT_GRID = {
     "epsilon": [0.01, 0.02, 0.05, 0.1],
     "gamma": [0.01, 0.03, 0.1, 0.3],
 }
+SVR_TOL = 1e-7  # libsvm's stopping tolerance for the final fits (its default, 1e-3, for CV)
+TIE_BAND = 0.01  # relative CV-MSE band within which candidates count as tied
+
+
+def _fold_mse(params: dict, x: NDArray, y: NDArray, train: NDArray, test: NDArray) -> float:
+    svr = SVR(kernel="rbf", **params).fit(x[train], y[train])
+    return float(np.mean((svr.predict(x[test]) - y[test]) ** 2))
+
+
+def select(candidates: list[dict], mse: NDArray, tie_band: float = TIE_BAND) -> int:
+    """Index of the chosen candidate: among those whose mean CV MSE is at most
+    ``(1 + tie_band)`` times the best, the smallest C, then smallest gamma, then largest
+    epsilon (the first of equal ones)."""
+    mse = np.asarray(mse, dtype=float)
+    tied = np.flatnonzero(mse <= mse.min() * (1.0 + tie_band))
+    return int(min(tied, key=lambda i: (candidates[i]["C"], candidates[i]["gamma"],
+                                        -candidates[i]["epsilon"], i)))
 
 
 @dataclass(frozen=True)
@@ -68,7 +99,11 @@ class AvoidanceModel:
     expansions_: list[RBFExpansion] = field(default_factory=list)
     hyperparameters_: list[dict[str, float]] = field(default_factory=list)
     turn_limit_: float | None = None  # largest |delta_theta| seen in the data, rad per T~
+    provenance_: dict | None = None  # packages, BLAS and threads of the fit (provenance())
+    svr_tol: float = SVR_TOL
+    tie_band: float = TIE_BAND
     n_jobs: int | None = None  # processes of the cross-validated grid search (joblib; not saved)
+    verbose: bool = False  # a progress bar over the model selection's fits (not saved)
 
     def fit(self, q_in: ArrayLike, q_out: ArrayLike) -> AvoidanceModel:
         """Fit one SVR per Q_out column; q_in (n, 6), q_out (n, 2)."""
@@ -81,19 +116,29 @@ class AvoidanceModel:
             raise ValueError(f"q_in: need at least {2 * self.cv} samples, got {len(x)}")
         xs = StandardScaler().fit(x)
         xz = xs.transform(x)
-        folds = KFold(self.cv, shuffle=True, random_state=self.random_state)
+        folds = list(KFold(self.cv, shuffle=True, random_state=self.random_state).split(xz))
+        candidates = list(ParameterGrid(self.param_grid))
         self.expansions_, self.hyperparameters_ = [], []
         self.svrs_ = []
+        self.provenance_ = provenance()
+        bar = tqdm(total=y.shape[1] * len(candidates) * len(folds), disable=not self.verbose,
+                   desc=f"model selection ({len(x)} samples)", leave=False)
         for j in range(y.shape[1]):
             ys = StandardScaler().fit(y[:, j : j + 1])
             yz = ys.transform(y[:, j : j + 1]).ravel()
-            search = GridSearchCV(
-                SVR(kernel="rbf"), self.param_grid, cv=folds, scoring="neg_mean_squared_error",
-                n_jobs=self.n_jobs,
-            ).fit(xz, yz)
-            svr = search.best_estimator_
+            bar.set_postfix_str(Q_OUT[j])
+            mse = []
+            for value in Parallel(n_jobs=self.n_jobs, return_as="generator")(
+                delayed(_fold_mse)(p, xz, yz, train, test)
+                for p in candidates for train, test in folds
+            ):
+                mse.append(value)
+                bar.update()
+            score = np.asarray(mse).reshape(len(candidates), len(folds)).mean(axis=1)
+            best = candidates[select(candidates, score, self.tie_band)]
+            svr = SVR(kernel="rbf", tol=self.svr_tol, **best).fit(xz, yz)
             self.svrs_.append((xs, ys, svr))
-            self.hyperparameters_.append({k: float(v) for k, v in search.best_params_.items()})
+            self.hyperparameters_.append({k: float(v) for k, v in best.items()})
             gamma = float(svr.gamma)
             self.expansions_.append(RBFExpansion(
                 centres=xs.mean_ + xs.scale_ * svr.support_vectors_,
@@ -119,7 +164,8 @@ class AvoidanceModel:
         with weights refit by least squares to the full model on its own centres and SVs."""
         out = AvoidanceModel(**{k: getattr(self, k) for k in (
             "param_grid", "cv", "random_state", "kinematics", "detection_radius",
-            "detection_angle", "goal", "sensor_period", "turn_limit_")}, info=dict(self.info))
+            "detection_angle", "goal", "sensor_period", "turn_limit_", "provenance_",
+            "svr_tol", "tie_band")}, info=dict(self.info))
         for e in self.expansions_:
             w = np.sqrt(e.scale)
             k = min(n_centres, len(e.coef))
@@ -161,7 +207,8 @@ class AvoidanceModel:
             "goal": None if self.goal is None else list(self.goal),
             "sensor_period": self.sensor_period, "hyperparameters": self.hyperparameters_,
             "cv": self.cv, "random_state": self.random_state, "info": self.info,
-            "turn_limit": self.turn_limit_,
+            "turn_limit": self.turn_limit_, "svr_tol": self.svr_tol, "tie_band": self.tie_band,
+            "provenance": self.provenance_,
         }
 
     @staticmethod
@@ -213,7 +260,10 @@ class AvoidanceModel:
             sensor_period=meta["sensor_period"], info=meta["info"],
         )
         model.hyperparameters_ = meta["hyperparameters"]
-        model.turn_limit_ = meta.get("turn_limit")  # absent from files written before it
+        model.turn_limit_ = meta.get("turn_limit")
+        model.svr_tol = meta.get("svr_tol", SVR_TOL)
+        model.tie_band = meta.get("tie_band", TIE_BAND)
+        model.provenance_ = meta.get("provenance")
         model.expansions_ = [
             RBFExpansion(arrays[f"centres_{j}"], arrays[f"coef_{j}"], arrays[f"scale_{j}"],
                          float(arrays[f"bias_{j}"][0]))

@@ -17,6 +17,7 @@ from mpcattack.learning.excitation import ExcitationLog, ExcitationPlanner
 from mpcattack.learning.features import displacement
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import learning_metrics
+from mpcattack.provenance import provenance
 from mpcattack.scenarios.model import Scenario
 from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
@@ -35,8 +36,9 @@ class LearningResult:
 
 
 def _fit(q_in, q_out, data: Dataset, scenario: Scenario, kinematics: str, seed: int,
-         info: dict) -> AvoidanceModel:
+         info: dict, n_jobs: int | None = None, verbose: bool = False) -> AvoidanceModel:
     return AvoidanceModel(
+        n_jobs=n_jobs, verbose=verbose,
         random_state=seed, kinematics=kinematics, detection_radius=data.detection_radius,
         detection_angle=data.detection_angle, goal=tuple(map(float, data.goal)),
         sensor_period=scenario.timing.sensor_period, info=info,
@@ -79,7 +81,7 @@ def _resume(checkpoint: Path | None, key: dict) -> Trajectory | None:
 def learn(
     scenario: Scenario, victim: Victim, n_samples: int | None = None,
     sigma: float | None = None, seed: int = 0, progress: bool = True,
-    checkpoint: str | Path | None = None,
+    checkpoint: str | Path | None = None, n_jobs: int | None = None,
 ) -> LearningResult:
     """Algorithm 1 end to end; ``n_samples`` and ``sigma`` override the scenario's values.
 
@@ -87,6 +89,7 @@ def learn(
     with the same scenario, victim, samples, seed and noise resumes from it instead of
     simulating again (fitting and scoring are recomputed; they are deterministic). A different
     ``learning.smoother_accel`` reuses the run too: only the offline smoothing depends on it.
+    ``n_jobs``: processes for the cross-validated model selections (the same fits, sooner).
     """
     start = time.perf_counter()
     if sigma is not None:
@@ -119,16 +122,17 @@ def learn(
         """Out-of-fold scores: each sample is predicted by a model fitted without its fold."""
         folds = KFold(scenario.learning.score_folds, shuffle=True, random_state=seed)
         pred = np.empty_like(q_out)
-        for train, test in folds.split(q_in):
+        for train, test in tqdm(list(folds.split(q_in)), desc="out-of-fold scores",
+                                disable=not progress, leave=False):
             pred[test] = _fit(q_in[train], q_out[train], data, scenario, kinematics, seed,
-                              info).predict(q_in[test])
+                              info, n_jobs).predict(q_in[test])
         return learning_metrics(pred, data.q_out_true, displacement(heading, pred, kinematics),
                                 data.displacement_true)
 
     model = _fit(data.q_in, data.q_out, data, scenario, kinematics, seed,
-                 {**info, "data": "estimated"})
+                 {**info, "data": "estimated"}, n_jobs, progress)
     oracle = _fit(data.q_in_true, data.q_out_true, data, scenario, kinematics, seed,
-                  {**info, "data": "oracle (ground truth)"})
+                  {**info, "data": "oracle (ground truth)"}, n_jobs, progress)
     v = scenario.victim
     lo, hi = data.detection_angle
     metrics = {
@@ -152,5 +156,6 @@ def learn(
         "oracle": score(data.q_in_true, data.q_out_true, data.heading_true),
         "hyperparameters": model.hyperparameters_,
         "seconds": time.perf_counter() - start,
+        "provenance": provenance(),
     }
     return LearningResult(model, oracle, data, traj, metrics)

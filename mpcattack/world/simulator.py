@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from mpcattack import progress
 from mpcattack.geometry import wrap_angle
 from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
+from mpcattack.provenance import provenance
 from mpcattack.scenarios.model import Point, Scenario
 from mpcattack.victims.base import Victim, VictimState
 from mpcattack.world.attacker import apply_move
@@ -52,7 +54,9 @@ class Simulator:
         v = self.scenario.victim
         return VictimState(np.asarray(v.start, dtype=float), v.heading, np.zeros(2))
 
-    def run(self, max_steps: int | None = None) -> Trajectory:
+    def run(self, max_steps: int | None = None, desc: str | None = None) -> Trajectory:
+        """The closed loop for at most ``max_steps`` control periods (default: the scenario's);
+        ``desc``: show a progress bar over the periods with this label."""
         sc, victim = self.scenario, self.victim
         vc, ac, dt = sc.victim, sc.attacker, sc.timing.control_period
         max_steps = sc.timing.max_steps if max_steps is None else max_steps
@@ -72,7 +76,10 @@ class Simulator:
         trial = 0
         eta_clips = obstacle_clips = 0
         outcome = "max_steps"
+        bar = None if desc is None else progress.bar(max_steps, desc)
         for k in range(max_steps):
+            if bar is not None:
+                bar.update()
             z = sensor.sample(k, state.position)
             if z is not None:
                 obs_steps.append(k)
@@ -115,6 +122,8 @@ class Simulator:
                 outcome = "planner_done"
                 break
 
+        if bar is not None:
+            bar.close()
         n = len(controls)
         return Trajectory(
             time=np.arange(n + 1) * dt,
@@ -133,6 +142,7 @@ class Simulator:
                 "obstacle_blocks": int(obstacle_clips),
                 "trap": None if self.trap is None else self.trap.tolist(),
                 "oracle": bool(self.knowledge.oracle), "trials": trial + 1,
+                "provenance": provenance(),
             },
         )
 

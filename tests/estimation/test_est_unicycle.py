@@ -88,12 +88,19 @@ def test_backwards_state_is_mapped_to_forward():
 
 
 def test_far_from_the_origin():
-    # UTM-like coordinates: the same record shifted by ~5e6 m filters the same
+    # UTM-like coordinates: the same record shifted by ~5e6 m filters the same, up to the
+    # rounding of the shifted coordinates. Each step rounds them to ulp(|shift|) (9.3e-10 m
+    # at 5.5e6 m); heading, speed and turn rate come from differences of sigma points about
+    # sigma apart, so each step's rounding reaches them as at most ulp / sigma, and n steps
+    # add up to at most n ulp / sigma (1.9e-5 here; a BLAS kernel's summation order decides
+    # where in that range a machine lands: 1.1e-6 was seen).
     rng = np.random.default_rng(2)
-    pos, heading, _ = circle(200)
-    z = pos + rng.normal(0.0, 0.01, pos.shape)
+    n, sigma = 200, 0.01
+    pos, heading, _ = circle(n)
+    z = pos + rng.normal(0.0, sigma, pos.shape)
     shift = np.array([4.0e5, 5.5e6])
-    near, _ = UnicycleUKF(DT, 0.01, 1e-3, 1e-3).filter(z)
-    far, _ = UnicycleUKF(DT, 0.01, 1e-3, 1e-3).filter(z + shift)
-    np.testing.assert_allclose(far[2:, :2] - shift, near[2:, :2], atol=1e-6)
-    np.testing.assert_allclose(far[2:, 2:], near[2:, 2:], atol=1e-6)
+    tol = n * np.spacing(np.abs(shift).max()) / sigma
+    near, _ = UnicycleUKF(DT, sigma, 1e-3, 1e-3).filter(z)
+    far, _ = UnicycleUKF(DT, sigma, 1e-3, 1e-3).filter(z + shift)
+    np.testing.assert_allclose(far[2:, :2] - shift, near[2:, :2], rtol=0, atol=tol)
+    np.testing.assert_allclose(far[2:, 2:], near[2:, 2:], rtol=0, atol=tol)
