@@ -204,6 +204,10 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
     except Exception as exc:  # kept, counted and reported, not fatal to the study
         result.update(error=f"{type(exc).__name__}: {exc}", success=False, outcome="error")
     result["seconds"] = time.perf_counter() - start
+    if "provenance" not in result:  # a run that failed before its metrics
+        from mpcattack.provenance import provenance
+
+        result["provenance"] = provenance()
     path.write_text(json.dumps(result, indent=1))
     return result
 

@@ -40,7 +40,9 @@ def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
         result.update(learn(load_scenario(scenario), make_victim(victim), seed=seed,
                             progress=False).metrics)
     except LearningFailed as exc:  # kept and counted, not fatal to the study
-        result["failed"] = str(exc)
+        from mpcattack.provenance import provenance
+
+        result.update(failed=str(exc), provenance=provenance())
     path.write_text(json.dumps(result, indent=1))
     return result
 

@@ -42,7 +42,7 @@ def run_one(scenario: str, victim: str, seed: int, accel: float, out: Path) -> d
     result = {"seed": seed, "smoother_accel": accel, "mda": res.metrics["mda"],
               "label_agreement": float(np.mean(np.sign(est[turned]) == np.sign(true[turned]))),
               "rmse_position": res.metrics["rmse_position"],
-              "n_samples": res.metrics["n_samples"]}
+              "n_samples": res.metrics["n_samples"], "provenance": res.metrics["provenance"]}
     path.write_text(json.dumps(result, indent=1))
     return result
 

@@ -4,8 +4,11 @@ and scenario overrides."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+from cli_checks import check_provenance
 from conftest import load_study
 
 from mpcattack.errors import InputError
@@ -101,6 +104,8 @@ def test_a_study_run_takes_the_set_overrides_and_records_them(dwa_learning, tmp_
     got = compare_study.run_case(*args, overrides=("timing.max_steps=40",))
     assert "error" not in got and got["scenario_overrides"] == ["timing.max_steps=40"]
     assert got["outcome"] == "max_steps" and got["steps"] == 40
+    check_provenance(got["provenance"])
+    check_provenance(json.loads(next(out.glob("**/*.json")).read_text())["provenance"])
     full = compare_study.run_case(*args[:-1], tmp_path)  # no --set: the preset's 3000 steps
     assert full["scenario_overrides"] == [] and full["steps"] > 40
 
