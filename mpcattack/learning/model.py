@@ -11,7 +11,7 @@ computed under another BLAS kernel differs by up to 1e-9; docs/decisions/svr-fit
 - the chosen SVR is refitted on all data with its dual solved to ``svr_tol`` (1e-7, not
   libsvm's 1e-3, which is kept for the many selection fits): a loosely solved dual depends on
   the solver's path, and the two kernels' data gave other support vectors and predictions 1e-3
-  apart; solved tightly, they agree to about 1e-6.
+  apart; solved tightly, they give the same support vectors and agree to 5e-9.
 
 After fitting, the model *is* its RBF expansions with the scalers folded in
 (``y = sum_i a_i exp(-||w * (x - c_i)||^2) + b``), which is exactly ``SVR.predict``; ``predict``
@@ -146,6 +146,7 @@ class AvoidanceModel:
                 scale=gamma / xs.scale_**2,
                 bias=float(ys.mean_[0] + ys.scale_[0] * svr.intercept_[0]),
             ))
+        bar.close()
         return self
 
     def predict(self, q_in: ArrayLike) -> NDArray[np.float64]:
