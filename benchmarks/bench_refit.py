@@ -18,7 +18,6 @@ samples: the episodes of another refinement (``--held-out``), which the refit ne
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -31,17 +30,14 @@ from mpcattack.experiment import excitation_path  # noqa: E402
 from mpcattack.learning.dataset import build_dataset  # noqa: E402
 from mpcattack.learning.excitation import ExcitationLog  # noqa: E402
 from mpcattack.learning.model import AvoidanceModel  # noqa: E402
-from mpcattack.refinement import refit, thin  # noqa: E402
+from mpcattack.refinement import load_episodes, refit, thin  # noqa: E402
 from mpcattack.scenarios import load_scenario  # noqa: E402
 from mpcattack.world.trajectory import Trajectory  # noqa: E402
 
 
 def episodes(path: Path) -> list[tuple[np.ndarray, np.ndarray, dict]]:
     """(q_in, q_out, row) of every episode in a refine checkpoint, in its order."""
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        return [(data[f"{name}/q_in"], data[f"{name}/q_out"], row)
-                for name, row in meta["episodes"].items()]
+    return list(load_episodes(path)[1].values())
 
 
 def main() -> None:

@@ -13,7 +13,6 @@ from mpcattack.errors import InputError
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
 from mpcattack.planners import Knowledge, make_planner
-from mpcattack.provenance import provenance
 from mpcattack.scenarios.loader import check_trap
 from mpcattack.scenarios.model import Scenario
 from mpcattack.victims.base import Victim
@@ -124,6 +123,6 @@ def run_attack(
         entry_rule=agent.entry_rule, start_lead=agent.start_lead, reentries=agent.reentries,
         **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median")
            if hasattr(agent, k)},
-        provenance=provenance(),
+        provenance=traj.meta["provenance"],
     )
     return AttackResult(traj, metrics)

@@ -15,7 +15,7 @@ def enable(flag: bool | None) -> None:
     _enabled = flag
 
 
-def bar(total: int | None, desc: str) -> tqdm:
-    """A transient progress bar (it clears itself when closed)."""
+def bar(total: int | None, desc: str | None) -> tqdm:
+    """A transient progress bar (it clears itself when closed); none with ``desc`` None."""
     return tqdm(total=total, desc=desc, leave=False,
-                disable=None if _enabled is None else not _enabled)
+                disable=True if desc is None else None if _enabled is None else not _enabled)

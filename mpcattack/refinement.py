@@ -49,11 +49,7 @@ def thin(n: int, budget: int) -> NDArray[np.int64]:
     and the last kept (all of them when ``n <= budget``)."""
     if n <= budget:
         return np.arange(n, dtype=np.int64)
-    if budget <= 0:
-        return np.empty(0, dtype=np.int64)
-    if budget == 1:
-        return np.zeros(1, dtype=np.int64)
-    return np.round(np.linspace(0, n - 1, budget)).astype(np.int64)
+    return np.round(np.linspace(0, n - 1, max(budget, 0))).astype(np.int64)
 
 
 @dataclass
@@ -78,18 +74,25 @@ def refit(model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, info: dict,
     ).fit(q_in, q_out)
 
 
-def _load_checkpoint(path: Path | None, key: str) -> dict[str, tuple[NDArray, NDArray, dict]]:
+Episodes = dict[str, tuple[NDArray, NDArray, dict]]  # name -> (q_in, q_out, row)
+
+
+def load_episodes(path: str | Path) -> tuple[str | None, Episodes]:
+    """A checkpoint's key and its episodes, name -> (q_in, q_out, row), in their order."""
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+        return meta.get("key"), {name: (data[f"{name}/q_in"], data[f"{name}/q_out"], row)
+                                 for name, row in meta["episodes"].items()}
+
+
+def _load_checkpoint(path: Path | None, key: str) -> Episodes:
     if path is None or not path.is_file():
         return {}
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if meta.get("key") != key:
-                return {}
-            return {name: (data[f"{name}/q_in"], data[f"{name}/q_out"], row)
-                    for name, row in meta["episodes"].items()}
+        stored, done = load_episodes(path)
     except (OSError, ValueError, KeyError):
         return {}
+    return done if stored == key else {}
 
 
 def _save_checkpoint(path: Path, key: str, done: dict) -> None:
@@ -143,7 +146,7 @@ def refine(
     result = RefinementResult(model)
     bar = tqdm(total=rounds * episodes * len(traps), desc="refinement episodes",
                disable=not progress, leave=False)
-    gathered_in, gathered_out = [base_in], [base_out]
+    gathered_in, gathered_out = [], []
     current = model
     for r in range(rounds):
         for trap in traps:
@@ -171,7 +174,7 @@ def refine(
                 gathered_in.append(qi[keep])
                 gathered_out.append(qo[keep])
                 bar.update()
-        pool_in, pool_out = np.vstack(gathered_in[1:]), np.vstack(gathered_out[1:])
+        pool_in, pool_out = np.vstack(gathered_in), np.vstack(gathered_out)
         keep = thin(len(pool_in), sample_budget - len(base_in))
         added = int(len(keep))
         all_in = np.vstack([base_in, pool_in[keep]])

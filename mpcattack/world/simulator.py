@@ -76,10 +76,9 @@ class Simulator:
         trial = 0
         eta_clips = obstacle_clips = 0
         outcome = "max_steps"
-        bar = None if desc is None else progress.bar(max_steps, desc)
+        bar = progress.bar(max_steps, desc)
         for k in range(max_steps):
-            if bar is not None:
-                bar.update()
+            bar.update()
             z = sensor.sample(k, state.position)
             if z is not None:
                 obs_steps.append(k)
@@ -122,8 +121,7 @@ class Simulator:
                 outcome = "planner_done"
                 break
 
-        if bar is not None:
-            bar.close()
+        bar.close()
         n = len(controls)
         return Trajectory(
             time=np.arange(n + 1) * dt,
