@@ -3,7 +3,7 @@ kept in a cache keyed by the source's hash.
 
 CasADi's SX virtual machine interprets the expression graph; as compiled C, the MPC planners'
 FATROP solves take less than half the time, IPOPT's about 1/1.6
-(``benchmarks/bench_planners.py``; docs/results/mpc.md, session 13). Compiling the MPC problem
+(``benchmarks/bench_planners.py``; docs/results/mpc.md). Compiling the MPC problem
 takes about 20 s, so each shared object is cached: a problem already built once (same
 surrogate, horizon and options, byte-identical C) is loaded, not compiled.
 

@@ -38,7 +38,7 @@ from mpcattack.planners.sampling_shortest import SamplingShortest
 SOLVERS = ("fatrop", "ipopt", "sqp")
 HESSIANS = ("exact", "limited-memory")
 # FATROP's barrier starts low (mu_init): the start, the shifted plan, is near the solution
-# (docs/results/mpc.md, session 13)
+# (docs/results/mpc.md)
 _FATROP = {"print_time": False, "structure_detection": "auto", "fatrop.print_level": 0,
            "fatrop.tol": 1e-4, "fatrop.mu_init": 1e-4}
 _IPOPT = {
@@ -119,7 +119,7 @@ class RecedingHorizon(SamplingShortest):
     :class:`~mpcattack.planners.attack.AttackPlanner`'s, but the MPC planners shadow the
     victim before the attack by default (their start rule: on paper-sim's (5,12), lead 3, 50
     seeds, it shortens mpc-p1's median path ratio from 1.333 to 1.247 and mpc-p2's from 1.333
-    to 1.246, both still 50/50; docs/results/mpc.md, session 11); ``shadow=False`` is
+    to 1.246, both still 50/50; docs/results/mpc.md); ``shadow=False`` is
     Algorithm 2's wait beside p_s.
     """
 
@@ -260,7 +260,7 @@ class RecedingHorizon(SamplingShortest):
                 states += [pose_n, vel_n]
                 # FATROP needs every term within one stage, so x_{j+1} enters the stage's
                 # terms as f^(x_j, P_j); IPOPT and SQP take the next stage's variable, whose
-                # Hessian is far cheaper (IPOPT: 10.6 against 17.3 ms a decision, session 13)
+                # Hessian is far cheaper (IPOPT: 10.6 against 17.3 ms a decision)
                 ahead = pose_n if self.solver_name == "fatrop" else s[j + 1][6 * m:6 * m + 3]
                 stages.append(Stage(j, P, s[j][6 * M:], x[:3], ahead))
             rows += [(e, 0.0, 0.0, "dynamics")

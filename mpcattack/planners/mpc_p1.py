@@ -15,9 +15,9 @@ The solver (FATROP by default) stops after ``max_iter`` 15 iterations; with the 
 most solves use the whole budget, and a stopped iterate that meets the hard constraints is
 executed. With ``solver="ipopt"`` the barrier parameter comes from the LOQO rule
 (``mu_oracle``), which makes an iteration about a fifth cheaper than IPOPT's default quality
-function and gives the same paths at this budget (session 11).
+function and gives the same paths at this budget.
 
-The L1 term is measured (docs/results/mpc.md, session 10): on paper-sim, lead 3, 50 seeds per
+The L1 term is measured (docs/results/mpc.md): on paper-sim, lead 3, 50 seeds per
 trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Each metre the
 attacker travels now costs, so it travels less (median 28.3 m against 31.8 m on (-10,15)) and
 drops out of the sector less often (2 re-entries a run against 15).
