@@ -94,6 +94,7 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     from mpcattack.experiment import excitation_path, oracle_path
     from mpcattack.learning.runner import learn
     from mpcattack.plotting import plot_run
+    from mpcattack.rollout import with_rollout_error
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
@@ -103,13 +104,15 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
                    seed=args.seed, progress=not args.json,
                    checkpoint=excitation_path(out), n_jobs=args.jobs)
+    metrics = with_rollout_error(result.metrics, result.model, result.oracle_model, scenario,
+                                 make_victim(spec), seed=args.seed)
     model_path = result.model.save(out)
     oracle_file = result.oracle_model.save(oracle_path(out))
     result.trajectory.meta["victim"] = spec
     figure = out.with_name(out.stem + "-excitation.png")
     plot_run(result.trajectory, scenario, figure, title=f"{scenario.name}: Algorithm 1 vs {spec}")
     return {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
-            "victim": spec, "seed": args.seed, **result.metrics,
+            "victim": spec, "seed": args.seed, **metrics,
             "model": str(model_path), "oracle_model": str(oracle_file), "figure": str(figure)}
 
 

@@ -23,7 +23,15 @@ PAPER = {  # the paper's lab learning result (Section VII-B); simulation has non
                            "rmse_position": 160.1},
 }
 COLUMNS = ["detection_radius_error", "alpha_error", "goal_error", "mda", "rmse_position",
-           "n_samples", "n_trials", "seconds"]
+           "rollout_standing_3s", "rollout_moving_3s", "n_samples", "n_trials", "seconds"]
+
+
+def cell(result: dict, column: str) -> float:
+    """A column's value; ``rollout_KIND_3s`` is the median rollout error after 3 s."""
+    if column.startswith("rollout_"):
+        kind = column.split("_")[1]
+        return result["rollout_error"][kind]["3"]["median"]
+    return result[column]
 
 
 def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
@@ -32,13 +40,16 @@ def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
         return json.loads(path.read_text())
     from mpcattack.errors import LearningFailed
     from mpcattack.learning.runner import learn
+    from mpcattack.rollout import with_rollout_error
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
     result = {"scenario": scenario, "victim": victim, "seed": seed}
     try:
-        result.update(learn(load_scenario(scenario), make_victim(victim), seed=seed,
-                            progress=False).metrics)
+        sc = load_scenario(scenario)
+        learned = learn(sc, make_victim(victim), seed=seed, progress=False)
+        result.update(with_rollout_error(learned.metrics, learned.model, learned.oracle_model,
+                                         sc, make_victim(victim), seed=seed))
     except LearningFailed as exc:  # kept and counted, not fatal to the study
         from mpcattack.provenance import provenance
 
@@ -57,7 +68,7 @@ def table(results: list[dict]) -> str:
             continue
         cells = []
         for c in COLUMNS:
-            v = np.array([r[c] for r in rows], dtype=float)
+            v = np.array([cell(r, c) for r in rows], dtype=float)
             cells.append(f"{np.median(v):.3g} ({v.min():.3g}-{v.max():.3g})")
         failed = len(runs) - len(rows)
         label = f"{len(rows)} seeds" + (f", {failed} failed" if failed else "")
