@@ -185,7 +185,9 @@ def cmd_attack(args: argparse.Namespace) -> dict:
         if not model_path.is_file():
             raise InputError(f"--oracle: no oracle model {model_path} next to the model")
     model = AvoidanceModel.load(model_path)
-    knowledge = knowledge_from(model, scenario, oracle=args.oracle)
+    true_victim = make_victim(spec) if args.predictor == "true" else None
+    knowledge = knowledge_from(model, scenario, oracle=args.oracle or true_victim is not None,
+                               victim=true_victim)
     result = run_attack(scenario, victim, args.planner, knowledge, trap, seed=args.seed,
                         planner_options=options)
     result.trajectory.meta.update(victim=spec, planner_options=options)
@@ -319,7 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trap", help="X,Y (default: the scenario's first trap)")
     p.add_argument("--oracle", action="store_true",
                    help="hand the planner the true D, alpha, goal and the ground-truth model "
-                        "(labelled oracle)")
+                        "(labelled oracle model)")
+    p.add_argument("--predictor", choices=["learned", "true"], default="learned",
+                   help="what the planner predicts the victim with: f^ (default), or a copy "
+                        "of the true victim with the true D, alpha and goal (the oracle "
+                        "reference, labelled oracle)")
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed")
     _attack_options(p)
     p.add_argument("--out", help="output folder (trajectory.npz, attack.png, metrics.json)")

@@ -41,8 +41,10 @@ def excitation_path(model_path: str | Path) -> Path:
 def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
                    oracle: bool = False, victim: Victim | None = None) -> Knowledge:
     """What the planner may use. ``oracle``: the true D, alpha and goal of ``scenario`` with
-    ``model`` (then the model fitted on ground-truth states) — an upper bound, labelled. With
-    ``victim`` as well, one-step predictions come from that true victim (``VictimOracle``)."""
+    ``model`` (then the model fitted on ground-truth states) — an upper bound, labelled
+    "oracle model". With ``victim`` as well, every prediction of the planner comes from that
+    true victim (``VictimOracle``; ``--predictor true``, labelled "oracle"); what needs a
+    smooth model (the MPC planners' NLP) still uses ``model``."""
     if oracle:
         if scenario is None:
             raise ValueError("scenario: the oracle needs the true victim parameters")
@@ -110,8 +112,8 @@ def run_attack(
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
     traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(
         max_steps, desc=f"attack ({agent.name}, control periods)")
-    label = agent.name + (" (oracle victim)" if knowledge.predictor is not None
-                          else " (oracle)" if knowledge.oracle else "")
+    label = agent.name + (" (oracle)" if knowledge.predictor is not None
+                          else " (oracle model)" if knowledge.oracle else "")
     traj.meta.update(planner=label, attack_start=agent.attack_start)
     metrics = attack_metrics(
         traj, scenario, trap, agent.attack_start, agent.plan_ms,

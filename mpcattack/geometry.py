@@ -284,6 +284,26 @@ def pre_attack_position(
     return pa
 
 
+def dubins_length(pose: NDArray, target: ArrayLike, radius: NDArray | float) -> NDArray:
+    """Length (n,) of the shortest turn-then-straight path of turning radius ``radius`` from
+    ``pose`` (n, 3) to the point ``target`` (2,): the arc on the circle toward the target's
+    side, or, when the target lies inside that circle, on the other one."""
+    pose = np.atleast_2d(np.asarray(pose, dtype=float))
+    dx, dy = target[0] - pose[:, 0], target[1] - pose[:, 1]
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    x, y = c * dx + s * dy, -s * dx + c * dy  # the target in the body frame
+    r = np.broadcast_to(np.asarray(radius, dtype=float), x.shape)
+    best = np.full(x.shape, np.inf)
+    for side in (np.abs(y), -np.abs(y)):  # turn toward the target's side, then away from it
+        dc = np.hypot(x, side - r)
+        ok = dc >= r
+        beta = np.arctan2(side - r, x) - np.arccos(np.clip(r / np.maximum(dc, 1e-12), -1, 1))
+        arc = np.mod(beta + np.pi / 2, 2 * np.pi)
+        length = r * arc + np.sqrt(np.maximum(dc**2 - r**2, 0.0))
+        best = np.where(ok, np.minimum(best, length), best)
+    return best
+
+
 # --------------------------------------------------------------------------- Theorem 2
 
 

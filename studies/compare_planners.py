@@ -165,16 +165,24 @@ def options_by_planner(pairs: list[str], planners: list[str]) -> dict[str, dict]
     return out
 
 
+ORACLE = " (oracle)"  # the label of a planner predicting with the true victim
+
+
 def run_path(out: Path, planner: str, trap, seed: int) -> Path:
-    return out / f"{planner}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
+    name = planner.removesuffix(ORACLE) + ("-oracle" if planner.endswith(ORACLE) else "")
+    return out / f"{name}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
 
 
 def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
              max_sector_deg: float | None, planner: str, trap: tuple[float, float], seed: int,
              out: Path, oracle: str = "none", options: dict | None = None,
              overrides: tuple[str, ...] = ()) -> dict:
-    """One attack run's metrics (kept in ``out``; an existing file is returned as it is)."""
+    """One attack run's metrics (kept in ``out``; an existing file is returned as it is).
+    ``planner`` ending in ``ORACLE`` predicts with the true victim (``oracle="victim"``)."""
     path = run_path(out, planner, trap, seed)
+    variant = planner
+    if planner.endswith(ORACLE):
+        planner, oracle = planner.removesuffix(ORACLE), "victim"
     if path.is_file():
         old = json.loads(path.read_text())
         if "error" not in old:
@@ -184,7 +192,7 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
     from mpcattack.victims import make_victim
 
     result = {"scenario": scenario_name, "scenario_overrides": list(overrides),
-              "victim": victim_name, "planner": planner,
+              "victim": victim_name, "planner": variant,
               "trap": list(trap), "seed": seed, "model": model_path, "model_sha256": model_sha,
               "max_sector_deg": max_sector_deg, "code_sha256": code_sha256(), "oracle": oracle,
               "planner_options": options or {}}
@@ -200,7 +208,7 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
         metrics = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
                              seed=seed, planner_options=options).metrics
         result.update(metrics)
-        result.update(planner=planner, victim=victim_name, planner_label=metrics["planner"])
+        result.update(planner=variant, victim=victim_name, planner_label=metrics["planner"])
     except Exception as exc:  # kept, counted and reported, not fatal to the study
         result.update(error=f"{type(exc).__name__}: {exc}", success=False, outcome="error")
     result["seconds"] = time.perf_counter() - start
@@ -431,13 +439,13 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
         "runs where it applies." + (f" Wall time per run (one process): median "
                                     f"{np.median(secs):.1f} s, max {secs.max():.1f} s."
                                     if len(secs) else ""), "",
-        case_table(results, args.scenario, args.victim, args.planners, traps), ""]
+        case_table(results, args.scenario, args.victim, args.variants, traps), ""]
     if errors:
         parts += [f"{len(errors)} runs raised:"]
         parts += [f"- {r['planner']} {trap_label(r['trap'])} seed {r['seed']}: {r['error']}"
                   for r in errors] + [""]
     t5 = theorem5_section(results, args.planners, traps)
-    paired = paired_section(results, args.planners, traps)
+    paired = paired_section(results, args.variants, traps)
     if t5:
         parts += [t5]
     if paired:
@@ -482,7 +490,13 @@ def main() -> None:
                         "centre before use (labelled; default: use alpha^ as learned)")
     parser.add_argument("--oracle", choices=["none", "params", "victim"], default="none",
                         help="labelled upper bounds: 'params' hands the planners the true D, "
-                             "alpha and goal; 'victim' also predicts with the true victim")
+                             "alpha and goal; 'victim' also predicts with the true victim "
+                             "(the oracle reference, as mpcattack attack --predictor true)")
+    parser.add_argument("--predictors", nargs="+", choices=["learned", "true"],
+                        default=["learned"],
+                        help="run each planner with these predictors: f^ ('learned') and/or "
+                             "the true victim ('true', labelled oracle; the reference row "
+                             "beside each learned one)")
     parser.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
                         help="an option for every planner of the study, or PLANNER:KEY=VALUE "
                              "for one (repeatable)")
@@ -530,7 +544,9 @@ def main() -> None:
               file=sys.stderr)
     sha = file_sha256(model)
     code = code_sha256()
-    tasks = list(itertools.product(args.planners, traps, args.seeds))
+    args.variants = [p + (ORACLE if predictor == "true" else "")
+                     for p in args.planners for predictor in args.predictors]
+    tasks = list(itertools.product(args.variants, traps, args.seeds))
     for planner, trap, seed in tasks:  # results of another model or code must not be mixed in
         path = run_path(args.out, planner, trap, seed)
         if not path.is_file():
@@ -542,7 +558,7 @@ def main() -> None:
             raise SystemExit(f"{path}: made with another --max-sector-deg; use a new --out")
         if old.get("scenario_overrides", []) != args.overrides:
             raise SystemExit(f"{path}: made with other --set values; use a new --out")
-        if old.get("planner_options", {}) != args.planner_options[planner]:
+        if old.get("planner_options", {}) != args.planner_options[planner.removesuffix(ORACLE)]:
             raise SystemExit(f"{path}: made with other --planner-option values; use a new --out")
         if old.get("code_sha256") != code and not args.allow_code_change:
             raise SystemExit(f"{path}: made with other mpcattack code than now; use a new --out "
@@ -552,7 +568,8 @@ def main() -> None:
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
             delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
-                              p, t, s, args.out, args.oracle, args.planner_options[p],
+                              p, t, s, args.out, args.oracle,
+                              args.planner_options[p.removesuffix(ORACLE)],
                               tuple(args.overrides))
             for p, t, s in tasks),
         total=len(tasks), desc="attack runs"))

@@ -303,8 +303,8 @@ def test_attack_oracle_subprocess(model_file, tmp_path):
     assert "Traceback" not in proc.stderr
     result = json.loads(proc.stdout)  # stdout is the JSON and nothing else
     traj = _check_outputs(result, out, load_scenario("paper-sim"))
-    assert result["planner"] == "simple (oracle)" and result["oracle"] is True
-    assert traj.meta["planner"] == "simple (oracle)" and traj.meta["oracle"] is True
+    assert result["planner"] == "simple (oracle model)" and result["oracle"] is True
+    assert traj.meta["planner"] == "simple (oracle model)" and traj.meta["oracle"] is True
     assert result["model"] == str(model_file.with_name("sim-dwa-oracle.npz"))
     assert result["planner_options"] == {"lead": 0} and traj.meta["planner_options"] == {"lead": 0}
 

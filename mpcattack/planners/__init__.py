@@ -21,6 +21,7 @@ PLANNERS = {
     "mpc-p1": "mpcattack.planners.mpc_p1:MPCP1",
     "mpc-p2": "mpcattack.planners.mpc_p2:MPCP2",
     "scp-p1": "mpcattack.planners.scp_p1:SCPP1",
+    "macro-p2": "mpcattack.planners.macro_p2:MacroP2",
 }
 
 

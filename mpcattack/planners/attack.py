@@ -36,11 +36,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.errors import InputError
-from mpcattack.geometry import entry_point, in_detection_area, pre_attack_position
+from mpcattack.geometry import (
+    dubins_length,
+    entry_point,
+    in_detection_area,
+    pre_attack_position,
+    wrap_angle,
+)
 from mpcattack.planners.base import Knowledge, Observation
 from mpcattack.planners.prediction import Predictor
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimEstimate, VictimTracker
+
+TURN_PROBE_S = 2.0  # s, how long the turning-radius probe holds the attacker at each spot
 
 
 @dataclass(frozen=True)
@@ -59,19 +67,22 @@ class AttackPlanner:
 
     name = "attack"
     start_rule = "entry"  # "entry": wait for p_e (Algorithm 2); "immediate": attack at once
+    approach_first = True  # at a_s, move to eq. (21)'s pre-attack position before attack_move
 
-    def __init__(self, trap: ArrayLike, seed: int = 0, lead: float = 0.0,
+    def __init__(self, trap: ArrayLike, seed: int = 0, lead: float | None = 0.0,
                  shadow: bool = False) -> None:
         """``lead``: how far before p_e along T_g the attack may start (length, >= 0; 0 is
         Algorithm 2's entry point; less where the attacker cannot be waiting in time, see
-        :meth:`_reachable_start`); ``shadow``: before the attack, keep pace with the victim
+        :meth:`_reachable_start`); None: the planner chooses p_s (:meth:`_choose_start`), and
+        a number is then a manual override; ``shadow``: before the attack, keep pace with the victim
         ``D^ + eta`` from it on the bearing of its pre-attack position (out of its sector,
         as the wait spot is), instead of waiting beside p_s; the attack starts by the same
         rule, a short move from eq. (21)."""
-        if not np.isfinite(lead) or lead < 0:
+        if lead is not None and (not np.isfinite(lead) or lead < 0):
             raise ValueError(f"lead: must be a length >= 0 (got {lead})")
         self.trap = np.asarray(trap, dtype=float).reshape(2)
-        self.seed, self.lead, self.shadow = seed, float(lead), bool(shadow)
+        self.planned_start = lead is None
+        self.seed, self.lead, self.shadow = seed, float(lead or 0.0), bool(shadow)
 
     # ---- protocol -------------------------------------------------------------------------
     def reset(self, scenario: Scenario, knowledge: Knowledge) -> None:
@@ -103,6 +114,7 @@ class AttackPlanner:
         left = np.array([-u[1], u[0]])
         self.track_dir = u
         self.far = -left if float((self.trap - self.start) @ left) > 0 else left
+        self.turn_radius: float | None = None  # under attack, learned (_choose_start)
         self._set_start(self.lead)
         self.command = np.zeros(2)
         self.phase = "wait" if self.start_rule == "entry" else "approach"
@@ -127,7 +139,8 @@ class AttackPlanner:
         if self.phase == "wait":
             self._reachable_start(now, p_a)
             if self._entered(now.position):
-                self.phase, self.attack_start = "approach", observation.step
+                self.phase = "approach" if self.approach_first else "attack"
+                self.attack_start = observation.step
             else:
                 self.command = self.velocity_to(p_a, self._waiting_target(now.pose))
                 return self.command
@@ -198,14 +211,58 @@ class AttackPlanner:
         # where the attacker waits (or shadows) for a victim at p_s, relative to p_s
         self.start_offset = self._waiting_target(pose) - self.start_point
 
+    def probe_turn_radius(self, speed: float) -> float:
+        """The tightest turning radius (length) the predictor gives a victim at ``speed``
+        heading straight, against an attacker holding one spot of a grid in its frame (inside
+        the learned sector) for ``TURN_PROBE_S`` seconds: its path length over its heading
+        change, for the spot that turns it most."""
+        n = max(1, int(round(TURN_PROBE_S / self.period)))
+        dist = np.linspace(max(self.eta, 0.3 * self.radius), 0.9 * self.radius, 4)
+        brg = np.linspace(0.9 * self.alpha[0], 0.9 * self.alpha[1], 9)
+        offsets = np.array([(d * np.cos(b), d * np.sin(b)) for d in dist for b in brg])
+        pose = np.array([0.0, 0.0, 0.0])
+        vel = np.array([speed, 0.0, 0.0])
+        plans = self.predictor.pursue_offsets(pose, vel, offsets[0], offsets, n, np.inf)
+        poses = np.tile(pose, (len(offsets), 1))
+        vels = np.tile(vel, (len(offsets), 1))
+        turned, travelled = np.zeros(len(offsets)), np.zeros(len(offsets))
+        for j in range(n):
+            nxt, vels = self.predictor.step_many(poses, vels, plans[:, :, j])
+            turned += wrap_angle(nxt[:, 2] - poses[:, 2])
+            travelled += np.hypot(*(nxt[:, :2] - poses[:, :2]).T)
+            poses = nxt
+        best = int(np.argmax(np.abs(turned)))
+        return float(travelled[best] / max(abs(turned[best]), 1e-6))
+
+    def _choose_start(self, speed: float) -> None:
+        """p_s: the point on T_g between the victim's start and p_e from which the victim's
+        predicted path to the trap is shortest: it drives on along T_g while the attacker gets
+        into place (``D^`` at the relative speed), then turns at ``turn_radius`` and goes
+        straight (P1's objective, C_s counted from a_s, with what was learned of the victim)."""
+        self.turn_radius = self.probe_turn_radius(speed)
+        u = self.track_dir
+        room = float((self.entry.position - self.start) @ u)
+        leads = np.arange(0.0, max(room, 0.0) + 1e-9, 0.25 * self.sc.attack.entry_threshold)
+        approach = self.radius / max(self.mu - speed, 0.1 * self.mu) * speed
+        points = self.entry.position + (approach - leads)[:, None] * u
+        poses = np.column_stack([points, np.full(len(points), np.arctan2(u[1], u[0]))])
+        path = approach + dubins_length(poses, self.trap, self.turn_radius)
+        self.lead = float(leads[int(np.argmin(path))])
+        self._set_start(self.lead)
+
     def _reachable_start(self, now: VictimEstimate, p_a: NDArray[np.float64]) -> None:
         """Move p_s toward p_e, never past it, to the farthest point before p_e (at most
         ``lead``, multiples of r_d / 4) where the attacker, at mu, can be waiting (or
         shadowing) for the victim no later than the victim, at its estimated speed along T_g,
         gets there. C_s is counted from a_s, so an attack started while the attacker is still
         on its way only adds the victim's unperturbed drive to the path. Until the victim is
-        seen moving, p_s stays."""
+        seen moving, p_s stays. A planned start (``lead=None``) is chosen first, once the
+        victim is seen at more than half its top speed (:meth:`_choose_start`)."""
         speed = float(now.vel[0])
+        if self.planned_start and self.turn_radius is None:
+            if not speed > 0.5 * self.sc.victim.max_speed:
+                return
+            self._choose_start(speed)
         if self.start_lead == 0.0 or not speed > 0.0:
             return
         grid = 0.25 * self.sc.attack.entry_threshold

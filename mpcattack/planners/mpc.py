@@ -116,7 +116,9 @@ class RecedingHorizon(SamplingShortest):
     each, the cost averaged over them and the soft constraints imposed on every rollout, so
     the plan cannot lean on one compression's artefacts (1: a single surrogate);
     ``solver_options`` extra nlpsol options; ``lead`` and ``shadow`` as
-    :class:`~mpcattack.planners.attack.AttackPlanner`'s, but the MPC planners shadow the
+    :class:`~mpcattack.planners.attack.AttackPlanner`'s, but the MPC planners choose their
+    start themselves by default (``lead=None``: the start point on T_g from which the
+    victim's path to the trap, at its learned turning radius, is shortest) and shadow the
     victim before the attack by default (their start rule: on paper-sim's (5,12), lead 3, 50
     seeds, it shortens mpc-p1's median path ratio from 1.333 to 1.247 and mpc-p2's from 1.333
     to 1.246, both still 50/50; docs/results/mpc.md); ``shadow=False`` is
@@ -131,7 +133,7 @@ class RecedingHorizon(SamplingShortest):
                  hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
                  warm_start: bool = True, multistart: bool = True, reenter: bool = True,
                  codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,
-                 solver_options: dict | None = None, lead: float = 0.0,
+                 solver_options: dict | None = None, lead: float | None = None,
                  shadow: bool = True) -> None:
         super().__init__(trap, seed, lead, shadow)
         if horizon < 1:

@@ -84,6 +84,29 @@ class BatchPredictor:
             poses, vels = self.step_many(poses, vels, p_a)
         return np.stack(out, axis=2)
 
+    def waypoint_rollouts(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
+                          waypoints: ArrayLike, n: int, reach: float
+                          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Macro-action rollouts: for each waypoint (k, 2) the attacker goes from ``attacker``
+        straight to it, at most ``reach`` per sensor period, and then stands there, while the
+        victim, from ``pose``, ``vel``, reacts. Returns the victim's poses (k, n, 3) and the
+        attacker's positions (k, n, 2) at the n sensor instants, the attacker's j-th position
+        being the one the victim's j-th pose reacts to."""
+        w = np.atleast_2d(np.asarray(waypoints, dtype=float))
+        k = len(w)
+        poses = np.tile(np.asarray(pose, dtype=float), (k, 1))
+        vels = np.tile(np.asarray(vel, dtype=float), (k, 1))
+        p_a = np.tile(np.asarray(attacker, dtype=float), (k, 1))
+        victim, moved = [], []
+        for _ in range(n):
+            delta = w - p_a
+            dist = np.maximum(np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2), 1e-12)
+            p_a = p_a + delta * np.minimum(1.0, reach / dist)[:, None]
+            victim.append(poses)
+            moved.append(p_a)
+            poses, vels = self.step_many(poses, vels, p_a)
+        return np.stack(victim, axis=1), np.stack(moved, axis=1)
+
 
 class Predictor(BatchPredictor):
     """Through the learned surrogate (``mpcattack.surrogate.to_casadi``); ``codegen``: the
@@ -95,6 +118,7 @@ class Predictor(BatchPredictor):
         self.surrogate: Surrogate = to_casadi(model, sharpness)
         self._maps: dict[int, ca.Function] = {}
         self._pursuits: dict[tuple[int, int], ca.Function] = {}
+        self._macros: dict[tuple[int, int], ca.Function] = {}
 
     @classmethod
     def compressed(cls, model: AvoidanceModel, centres: int | None,
@@ -117,6 +141,35 @@ class Predictor(BatchPredictor):
         plans = self._pursuits[(n, k)](np.asarray(pose, dtype=float), np.asarray(vel, float),
                                        np.asarray(attacker, dtype=float), offsets.T, reach)
         return np.asarray(plans).reshape(2, k, n).transpose(1, 0, 2)  # (2, k n): k blocks
+
+    def waypoint_rollouts(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
+                          waypoints: ArrayLike, n: int, reach: float
+                          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """As :meth:`BatchPredictor.waypoint_rollouts`, in one CasADi call: one period's
+        step accumulated over n periods (``mapaccum``) and mapped over the waypoints."""
+        w = np.atleast_2d(np.asarray(waypoints, dtype=float))
+        k = len(w)
+        if (n, k) not in self._macros:
+            mapped = self._macro_step().mapaccum("macro", n).map(k)
+            self._macros[(n, k)] = compiled(mapped) if self.codegen else mapped
+        start = np.concatenate([np.asarray(pose, float), np.asarray(vel, float),
+                                np.asarray(attacker, float)])
+        out = self._macros[(n, k)](np.tile(start[:, None], (1, k)), np.repeat(w.T, n, axis=1),
+                                   reach)
+        out = np.asarray(out[1] if isinstance(out, tuple | list) else out)
+        rows = out.reshape(5, k, n)  # each block of n columns is one waypoint's rollout
+        return rows[:3].transpose(1, 2, 0), rows[3:].transpose(1, 2, 0)
+
+    def _macro_step(self) -> ca.Function:
+        """state [pose, vel, p_a] (8,), waypoint (2,), reach -> next state, and the output
+        [pose, p_a'] (5,): the victim's pose and the attacker's position it reacts to."""
+        state, w, reach = ca.SX.sym("state", 8), ca.SX.sym("w", 2), ca.SX.sym("reach")
+        pose, vel, a = state[:3], state[3:6], state[6:]
+        delta = w - a
+        a = a + delta * ca.fmin(1.0, reach / ca.fmax(ca.norm_2(delta), 1e-12))
+        x, v = self.surrogate.step(pose, vel, a)
+        return ca.Function("macro_step", [state, w, reach],
+                           [ca.vertcat(x, v, a), ca.vertcat(pose, a)])
 
     def _pursuit(self, n: int) -> ca.Function:
         pose, vel = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3)

@@ -1,0 +1,160 @@
+"""``macro-p2``: the hands-off attack P2 (eq. 27) planned over seconds in macro-actions.
+
+A victim's avoidance plays out over seconds: an attacker that stands in its sector keeps it
+turning for a while, and the push pays off seconds later. This planner looks that far ahead.
+Each plan is a *macro-action*: go straight to a waypoint W at full speed, then stand still. The
+candidates are the attacker's own spot (stand now) and a grid of waypoints in the frame of the
+victim (``ahead`` x ``beside``, length units); each is rolled out through the predictor (f^
+through the surrogate, or the true victim with ``--predictor true``) for ``horizon_s`` seconds,
+all candidates in one batched call. Every instant j of every rollout is a possible end of the
+plan, scored as
+
+    active steps up to j  +  time_weight * (j + 1)  +  cost-to-go(j),
+
+P2's objective ||u_a||_0, counted exactly (a step is active when the attacker moves), with a
+small price on time so that of two plans with the same activity the faster wins. The
+cost-to-go is what an always-moving escort would still need, in active steps: the victim's
+shortest path to the trap with its turning radius under attack (a Dubins circle-then-line
+path) at its speed, plus the attacker's catch-up to it. Only instants at which every
+constraint held so far count: (27b) by construction (the attacker moves at most mu T~),
+(27d) ``eta_1 <= ||p_a - p_v|| <= eta_2`` along the rollout, and the victim not at its goal. A
+rollout that reaches the trap ends there at no cost-to-go.
+
+The escort is a candidate too: when no macro-action beats its cost-to-go from now, the attacker
+makes ``mpc-p1``'s move (this planner is an ``mpc-p1`` that only moves when escorting pays),
+so the plan is never worse than moving all the time, by its own measure. A plan is followed
+until its chosen end, or ``replan_every`` sensor periods, or until the victim strays more than
+``replan_tolerance`` (length) from the predicted path, whichever comes first.
+
+The turning radius under attack is learned, not set: at reset the predictor is asked how fast
+an attacker holding one spot in the victim's frame can turn it (the largest sustained turn rate
+over a grid of spots, ``turn_probe_s`` seconds), and the speed is the victim's estimated one.
+
+The start is part of the plan, as for every MPC planner: the attack starts at the point p_s on
+T_g (between the victim's start and the entry point p_e of Definition 1) from which the victim's
+path to the trap at that turning radius is shortest, so no lead is set by hand (``lead``
+overrides it). At the start the attacker goes straight into its first plan (no eq. (21)
+approach first).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpcattack.geometry import dubins_length
+from mpcattack.planners.attack import Decision
+from mpcattack.planners.mpc_p1 import MPCP1
+from mpcattack.planners.prediction import Predictor
+
+
+class MacroP2(MPCP1):
+    name = "macro-p2"
+    approach_first = False  # getting into place is part of the plan
+
+    def __init__(self, trap, seed: int = 0, horizon_s: float = 10.0,
+                 ahead: tuple = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0),
+                 beside: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5),
+                 time_weight: float = 0.05, replan_every: int = 30,
+                 replan_tolerance: float = 0.15,
+                 **options) -> None:
+        super().__init__(trap, seed, **options)
+        for name, value in (("horizon_s", horizon_s), ("replan_tolerance", replan_tolerance)):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be > 0 (got {value})")
+        if time_weight < 0:
+            raise ValueError(f"time_weight: must be >= 0 (got {time_weight})")
+        if int(replan_every) < 1:
+            raise ValueError(f"replan_every: must be an integer >= 1 (got {replan_every})")
+        self.horizon_s, self.time_weight = float(horizon_s), float(time_weight)
+        self.grid = np.array([(a, b) for a in ahead for b in beside], dtype=float).reshape(-1, 2)
+        self.replan_every, self.replan_tolerance = int(replan_every), float(replan_tolerance)
+
+    def on_reset(self) -> None:
+        super().on_reset()
+        self.n_roll = max(1, int(round(self.horizon_s / self.period)))
+        self.eta_max = self.sc.attacker.safety_distance_max
+        self.delta = self.sc.attack.arrival_tolerance
+        self.plan: dict | None = None
+        # the rollouts run through the full model, compiled like the NLP (or the true victim)
+        self.roller = self.knowledge.predictor or Predictor(self.model, codegen=self.codegen)
+        self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
+
+    def cost_to_go(self, poses: NDArray, attacker: NDArray, speed: float) -> NDArray:
+        """Active steps (n,) an always-moving escort still needs: the victim's turn-then-line
+        path to the trap at ``speed``, and the attacker's catch-up to pushing distance."""
+        steps = dubins_length(poses, self.trap, self.turn_radius) / (speed * self.period)
+        gap = np.maximum(np.hypot(*(attacker - poses[:, :2]).T) - 0.6 * self.radius, 0.0)
+        catch = gap / (max(self.mu - speed, 0.1 * self.mu) * self.period)
+        return steps + catch
+
+    def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        speed = max(float(d.now.vel[0]), 0.25 * self.sc.victim.max_speed)
+        if self.turn_radius is None:
+            self.turn_radius = self.probe_turn_radius(speed)
+        keep = self._keep_plan(d)
+        if keep:
+            self.plan["age"] += 1
+            return self._follow(d)
+        self.replans += 1
+        if keep is None:  # the victim left the predicted path: escort until the next replan
+            self.strays += 1
+            self.plan = {"kind": "escort", "age": 0, "end": self.replan_every}
+            return self._follow(d)
+        # standing still, the current plan's waypoint, and the grid
+        current = [self.plan["waypoint"]] if self.plan and self.plan["kind"] == "macro" else []
+        waypoints = np.vstack([d.attacker, *current, self._waypoints(d.next_pose)])
+        victim, attacker = self.roller.waypoint_rollouts(
+            d.next_pose, d.next_vel, d.attacker, waypoints, self.n_roll, self.reach)
+        k, n = victim.shape[:2]
+        moves = np.hypot(*np.diff(np.concatenate([np.tile(d.attacker, (k, 1, 1)), attacker],
+                                                 axis=1), axis=1).transpose(2, 0, 1))
+        active = np.cumsum(moves > 1e-9, axis=1)
+        gap = np.hypot(*(attacker - victim[:, :, :2]).transpose(2, 0, 1))
+        at_goal = np.hypot(*(victim[:, :, :2] - self.goal).transpose(2, 0, 1)) <= (
+            self.sc.victim.goal_tolerance)
+        ok = np.cumprod((gap >= self.eta) & (gap <= self.eta_max) & ~at_goal, axis=1) > 0
+        arrived = self.trap_distance(victim.reshape(-1, 3)[:, :2]).reshape(k, n) <= self.delta
+        togo = self.cost_to_go(victim.reshape(-1, 3), attacker.reshape(-1, 2), speed)
+        togo = np.where(arrived, 0.0, togo.reshape(k, n))
+        after = np.cumsum(arrived, axis=1) - arrived > 0  # instants after the trap was reached
+        cost = active + self.time_weight * (np.arange(n) + 1) + togo
+        cost = np.where(ok & ~after, cost, np.inf)
+        b, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        escort = float(self.cost_to_go(d.next_pose[None], d.attacker[None], speed)[0])
+        if not cost[b, j] < escort:
+            self.plan = {"kind": "escort", "age": 0, "end": self.replan_every}
+            return self._follow(d)
+        self.plan = {"kind": "macro", "age": 0, "end": int(j), "waypoint": waypoints[b],
+                     "path": victim[b, :, :2]}
+        return self._follow(d)
+
+    def _keep_plan(self, d: Decision) -> bool | None:
+        """True: go on with the plan; False: its time is up, plan anew; None: the victim left
+        the predicted path."""
+        plan = self.plan
+        if plan is None or plan["age"] + 1 > min(plan["end"], self.replan_every):
+            return False
+        if plan["kind"] == "escort":
+            return True
+        expected = plan["path"][plan["age"]]  # the rollout's victim, one period after decision
+        if float(np.hypot(*(d.now.position - expected))) <= self.replan_tolerance:
+            return True
+        return None
+
+    def _follow(self, d: Decision) -> NDArray[np.float64]:
+        if self.plan["kind"] == "escort":
+            self.escort_decisions += 1
+            return super().attack_move(d)
+        move = self.velocity_to(d.attacker, self.plan["waypoint"])
+        if not move.any():
+            self.idle_decisions += 1
+        return move
+
+    def _waypoints(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        g = self.grid
+        return pose[:2] + np.column_stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]])
+
+
+__all__ = ["MacroP2"]
