@@ -123,7 +123,9 @@ def run_attack(
         planner=label, victim=getattr(victim, "name", type(victim).__name__),
         trap=[float(t) for t in trap], seed=seed, oracle=bool(knowledge.oracle),
         entry_rule=agent.entry_rule, start_lead=agent.start_lead, reentries=agent.reentries,
-        **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median")
+        **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median",
+                                          "active_decisions", "escort_decisions", "replans",
+                                          "strays", "turn_radius")
            if hasattr(agent, k)},
         provenance=traj.meta["provenance"],
     )

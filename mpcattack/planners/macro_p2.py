@@ -79,6 +79,7 @@ class MacroP2(MPCP1):
         # the rollouts run through the full model, compiled like the NLP (or the true victim)
         self.roller = self.knowledge.predictor or Predictor(self.model, codegen=self.codegen)
         self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
+        self.active_decisions = 0  # the L0 count of P2, as the planner executes it
 
     def cost_to_go(self, poses: NDArray, attacker: NDArray, speed: float) -> NDArray:
         """Active steps (n,) an always-moving escort still needs: the victim's turn-then-line
@@ -89,6 +90,17 @@ class MacroP2(MPCP1):
         return steps + catch
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
+        away = d.attacker - d.next_pose[:2]
+        gap = float(np.hypot(*away))
+        if gap < self.eta + self.reach:  # (27d): the victim comes at the attacker: step back
+            move = self.mu * away / max(gap, 1e-12)
+            self.plan = None
+        else:
+            move = self._decide(d)
+        self.active_decisions += bool(np.any(move != 0.0))
+        return move
+
+    def _decide(self, d: Decision) -> NDArray[np.float64]:
         speed = max(float(d.now.vel[0]), 0.25 * self.sc.victim.max_speed)
         if self.turn_radius is None:
             self.turn_radius = self.probe_turn_radius(speed)

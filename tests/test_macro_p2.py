@@ -1,0 +1,67 @@
+"""macro-p2: the exact L0 count, P2's constraints on every step, and the Dubins cost-to-go."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpcattack.experiment import knowledge_from, run_attack
+from mpcattack.geometry import dubins_length
+from mpcattack.scenarios import load_scenario
+from mpcattack.victims import make_victim
+
+
+@pytest.mark.parametrize(("target", "expected"), [
+    ((3.0, 0.0), 3.0),  # straight ahead
+    ((0.0, 2.0), np.pi),  # directly left at twice the radius: a half circle
+    ((0.0, -2.0), np.pi),  # the same on the right
+    ((1.0, 1.0), np.pi / 2),  # a quarter circle to the left
+    ((1.0, 3.0), np.pi / 2 + 2.0),  # a quarter circle, then 2 straight on
+])
+def test_dubins_length_closed_forms_at_radius_one(target, expected):
+    assert dubins_length(np.array([[0.0, 0.0, 0.0]]), np.array(target), 1.0)[0] == (
+        pytest.approx(expected, abs=1e-9))
+
+
+def test_dubins_length_is_frame_independent_and_takes_the_other_turn_inside_the_circle():
+    # rotated and shifted: the same geometry as a quarter circle to the left
+    th = 0.7
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    start = np.array([2.0, -1.0])
+    target = start + rot @ np.array([1.0, 1.0])
+    assert dubins_length(np.array([[*start, th]]), target, 1.0)[0] == pytest.approx(np.pi / 2)
+    # a target just left of the start, inside the left circle: the left turn cannot reach it;
+    # the right turn goes round (3/2 circle and a little): longer than pi
+    inside = dubins_length(np.array([[0.0, 0.0, 0.0]]), np.array([0.0, 0.5]), 1.0)[0]
+    assert np.isfinite(inside) and inside > np.pi
+
+
+@pytest.mark.slow
+def test_macro_p2_counts_its_active_steps_exactly_and_keeps_p2s_constraints(dwa_learning):
+    sc = load_scenario("paper-sim")
+    mu, eta1, eta2 = (sc.attacker.max_speed, sc.attacker.safety_distance,
+                      sc.attacker.safety_distance_max)
+    dt = sc.timing.control_period
+    model = dwa_learning.model
+    outcomes = []
+    for seed in range(20):
+        result = run_attack(sc, make_victim("dwa"), "macro-p2", knowledge_from(model),
+                            (5.0, 12.0), seed=seed, planner_options={"codegen": False})
+        m, traj = result.metrics, result.trajectory
+        a_s = m["attack_start"]
+        assert a_s is not None
+        moves = traj.attacker_velocity[a_s:]
+        moving = np.any(moves != 0.0, axis=1)
+        # ||u_a||_0: the metric is the trajectory's count; the planner's own count of non-zero
+        # commands is the same but for moves the world cut to nothing (eta, a victim driving
+        # at the attacker): an idle decision is an exact zero, never a small move
+        assert m["active_steps"] == int(moving.sum())
+        assert m["active_steps"] <= m["active_decisions"] <= m["active_steps"] + m["eta_clips"]
+        # (27b) every step within mu
+        assert np.all(np.hypot(*moves.T) <= mu + 1e-9)
+        # (27d) on every step of the attack: eta_1 <= ||p_a - p_v|| <= eta_2
+        gap = np.hypot(*(traj.attacker_position[a_s:] - traj.victim_pose[a_s:, :2]).T)
+        assert gap.min() >= eta1 - 1e-9
+        assert gap.max() <= eta2 + 1e-9
+        outcomes.append(m["outcome"])
+    assert outcomes.count("trap") >= 1
