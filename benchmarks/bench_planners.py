@@ -1,6 +1,6 @@
 """Per-step planning time of the attack planners, and of mpc-p1's problem in do-mpc, one process.
 
-1. Closed loop: each planner (mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners
+1. Closed loop: each planner (macro-p2, mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners
    with FATROP compiled to C, their default, and in CasADi's interpreter, ``codegen=False``;
    mpc-p1 also with IPOPT, ``solver=ipopt``, and through an ensemble of three compressions,
    ``ensemble=3``) attacks
@@ -58,7 +58,7 @@ from mpcattack.victims import make_victim  # noqa: E402
 from mpcattack.world.simulator import Simulator  # noqa: E402
 
 # (label, planner, options): the MPC planners compiled (their default) and interpreted
-PLANNERS = (("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
+PLANNERS = (("macro-p2", "macro-p2", {}), ("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
             ("mpc-p1 ipopt", "mpc-p1", {"solver": "ipopt"}),
             ("mpc-p1 ensemble=3", "mpc-p1", {"ensemble": 3}),
             ("mpc-p2", "mpc-p2", {}), ("mpc-p2 interpreted", "mpc-p2", {"codegen": False}),
@@ -227,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="learned model (.npz); learned afresh if the file is missing")
     ap.add_argument("--trap", type=float, nargs=2, default=(5.0, 12.0))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--planners", nargs="+", default=None, metavar="LABEL",
+                    help="only these rows of the closed-loop table (default: all); the "
+                         "do-mpc section needs mpc-p1")
     args = ap.parse_args(argv)
 
     scenario = load_scenario(args.scenario)
@@ -248,6 +251,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{'failures':>10}{'solves':>8}{'solve median':>14}{'solve p95':>11}")
     agents = {}
     for label, name, options in PLANNERS:
+        if args.planners is not None and label not in args.planners:
+            continue
         try:
             agent = closed_loop(name, scenario, victim, knowledge, trap, args.seed, **options)
         except CodegenError as exc:  # no C compiler: the compiled rows are left out
@@ -261,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {label:<22}{build:>8.1f}{len(agent.plan_ms):>10}{med:>11.2f}{p95:>9.2f}"
               f"{agent.solver_failures:>10}{len(agent.solve_ms):>8}{s_med:>14.2f}{s_p95:>11.2f}")
     print()
-
+    if "mpc-p1" not in agents and "mpc-p1 interpreted" not in agents:
+        return 0
     p1 = agents.get("mpc-p1") or agents["mpc-p1 interpreted"]
     calls = p1._solver.calls
     print(f"Same mpc-p1 problem from its {len(calls)} recorded solve states (N = {p1.horizon}, "

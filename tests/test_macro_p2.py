@@ -41,7 +41,6 @@ def test_macro_p2_counts_its_active_steps_exactly_and_keeps_p2s_constraints(dwa_
     sc = load_scenario("paper-sim")
     mu, eta1, eta2 = (sc.attacker.max_speed, sc.attacker.safety_distance,
                       sc.attacker.safety_distance_max)
-    dt = sc.timing.control_period
     model = dwa_learning.model
     outcomes = []
     for seed in range(20):
