@@ -1,7 +1,7 @@
 """Per-step planning time of the attack planners, and of mpc-p1's problem in do-mpc, one process.
 
-1. Closed loop: each planner (macro-p2, mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC planners
-   with FATROP compiled to C, their default, and in CasADi's interpreter, ``codegen=False``;
+1. Closed loop: each planner (macro-p2, mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC
+   planners with FATROP compiled to C, their default, and in CasADi's interpreter, ``codegen=False``;
    mpc-p1 also with IPOPT, ``solver=ipopt``, and through an ensemble of three compressions,
    ``ensemble=3``) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
@@ -58,7 +58,8 @@ from mpcattack.victims import make_victim  # noqa: E402
 from mpcattack.world.simulator import Simulator  # noqa: E402
 
 # (label, planner, options): the MPC planners compiled (their default) and interpreted
-PLANNERS = (("macro-p2", "macro-p2", {}), ("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
+PLANNERS = (("macro-p2", "macro-p2", {}),
+            ("mpc-p1", "mpc-p1", {}), ("mpc-p1 interpreted", "mpc-p1", {"codegen": False}),
             ("mpc-p1 ipopt", "mpc-p1", {"solver": "ipopt"}),
             ("mpc-p1 ensemble=3", "mpc-p1", {"ensemble": 3}),
             ("mpc-p2", "mpc-p2", {}), ("mpc-p2 interpreted", "mpc-p2", {"codegen": False}),
