@@ -2,8 +2,8 @@
 
 1. Closed loop: each planner (macro-p2, mpc-p1, mpc-p2, scp-p1, sampling-shortest; the MPC
    planners with FATROP compiled to C, their default, and in CasADi's interpreter,
-   ``codegen=False``; mpc-p1 also with IPOPT, ``solver=ipopt``, and through an ensemble of three compressions,
-   ``ensemble=3``) attacks
+   ``codegen=False``; mpc-p1 also with IPOPT, ``solver=ipopt``, and through an ensemble of
+   three compressions, ``ensemble=3``) attacks
    the victim on the scenario from the same start with the same seed; the table gives the
    planning time of every decision after the attack started (median, p95, ms; approach and
    attack steps), the number of decisions and the solver failures; then, for the optimisation
