@@ -1,4 +1,4 @@
-"""Learning results beside the paper's: D^, alpha^, goal error, MDA and rmse_position.
+"""Learning results beside the paper's: D^, alpha^, goal error, MDA, rmse_position, rollout error.
 
 Runs Algorithm 1 (``mpcattack.learning.runner.learn``) for each case and seed, keeps each
 result as JSON in ``--out`` (a rerun skips what is there, so an interrupted study resumes),

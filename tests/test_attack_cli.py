@@ -323,3 +323,16 @@ def test_lead_and_horizon_reach_the_planner_options():
         "--planner-option", "multistart=false"])
     assert _planner_options(args) == {"lead": 2.0, "centres": 30, "solver": "sqp",
                                       "solver_options": {"max_iter": 5}, "multistart": False}
+
+
+def test_attack_with_the_true_victim_as_predictor_is_labelled_oracle(model_file, tmp_path,
+                                                                      capsys):
+    out = tmp_path / "true"
+    rc = main(["attack", "paper-sim", "--planner", "simple", "--model", str(model_file),
+               "--predictor", "true", "--seed", "1", "--json", "--out", str(out)])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["planner"] == "simple (oracle)" and result["oracle"] is True
+    assert Trajectory.load(out / "trajectory.npz").meta["oracle"] is True
+    # the learned model's file, not the oracle model's: only the predictions are the victim's
+    assert result["model"] == str(model_file)
