@@ -14,6 +14,14 @@ through the stages of Algorithm 1:
 4. *collect* (lines 12-15): ``n_samples`` placements at random distance and bearing inside the
    inferred sector; at each the attacker holds still for one sensor period, so the victim's
    reaction over it is the sample's Q_out.
+5. *dwell probes* (beyond the paper, ``learning.excitation = "dwell"``; the default
+   ``"algorithm1"`` is the paper's stage 4 alone): a share ``DWELL_SHARE`` of the placements
+   park the attacker for 1-5 s (``DWELL_S``), and every ``DWELL_EVERY``-th sensor period of the
+   park while the attacker is in the inferred sector is one more sample of J (J still holds
+   ``n_samples``: the dwell samples take the place of placements). One-period
+   placements only show how a reaction starts; a hands-off attacker relies on how it goes on
+   (the victim's turn rate builds up while it stands, and dies away after it is passed), and
+   the planners iterate f^ over seconds (``mpcattack.rollout``).
 
 Everything the stages infer online is refined offline by :mod:`mpcattack.learning.dataset` from
 the smoothed record; this class only decides where the attacker goes and logs what it did.
@@ -38,6 +46,9 @@ BURST = 8  # placements between two retreats while collecting
 PLACEMENT_SHARE = 0.85  # placements use this share of the inferred half-angles
 PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
 SWEEP_START = np.radians(100.0)  # sweeps start just outside any sector of half-angle <= 90 deg
+DWELL_SHARE = 0.25  # share of the placements that are dwell probes (excitation "dwell")
+DWELL_S = (1.0, 5.0)  # s, range of a dwell probe's length
+DWELL_EVERY = 4  # a sample every this many sensor periods of a dwell
 STRAIGHTNESS = 1.3  # rms scatter across a straight track, in sensor stds (chi2 99.7% for n=20)
 
 
@@ -237,6 +248,17 @@ class ExcitationPlanner:
         """Pursue a random posture inside the sector; take the sample when there (or, after a
         while, anywhere inside the placement region) and hold still for one sensor period."""
         s, p_a = self.state, obs.attacker_position
+        if s.get("dwell", 0) > 0:  # parked: the reaction goes on
+            s["dwell"] -= 1
+            s["parked"] += 1
+            full = len(self.log.samples) >= self.n_samples
+            if s["dwell"] > 0 and not full:  # (still parked over the next period)
+                if s["parked"] % DWELL_EVERY == 0 and self._in_sector(p_a):
+                    self.log.samples.append(self.row)
+                    if self.on_sample is not None:
+                        self.on_sample(len(self.log.samples))
+                return
+            s["dwell"] = 0
         if s.get("holding"):
             s["holding"] = False
             if len(self.log.samples) >= self.n_samples:
@@ -256,6 +278,10 @@ class ExcitationPlanner:
             self.log.samples.append(self.row)
             s["count"] += 1
             s["holding"] = True
+            if self.sc.learning.excitation == "dwell" and self.rng.random() < DWELL_SHARE:
+                period = self.sc.timing.sensor_period
+                s["dwell"] = int(round(self.rng.uniform(*DWELL_S) / period))
+                s["parked"] = 0
             if self.on_sample is not None:
                 self.on_sample(len(self.log.samples))
 
@@ -278,6 +304,13 @@ class ExcitationPlanner:
         lo, hi = self.alpha_hat
         return bool(max(1.5 * self.eta, 0.3 * self.D_hat) <= d <= 0.9 * self.D_hat
                     and PLACEMENT_SHARE * lo <= bearing <= PLACEMENT_SHARE * hi)
+
+    def _in_sector(self, p_a: NDArray) -> bool:
+        """Inside the inferred sector of the estimated victim."""
+        rel = p_a - self.view[0]
+        bearing = wrap_angle(np.arctan2(rel[1], rel[0]) - self.view[1])
+        lo, hi = self.alpha_hat
+        return bool(np.hypot(*rel) <= self.D_hat and lo <= bearing <= hi)
 
     def _victim_now(self, step: int) -> tuple[NDArray, float]:
         position, heading, speed, _ = self.view
@@ -315,7 +348,7 @@ class ExcitationPlanner:
             target = self._relative_point(k, 1.1 * self._keep_out(), side * 0.75 * np.pi)
             keep_out = self._keep_out()
         else:  # collect
-            if self.state.get("holding"):
+            if self.state.get("holding") or self.state.get("dwell", 0) > 0:
                 return np.zeros(2)
             target, keep_out = self._relative_point(k, *self.state["target"]), 1.2 * self.eta
         return self._steer(p_a, target, p_v, keep_out)

@@ -21,14 +21,15 @@ constraint held so far count: (27b) by construction (the attacker moves at most 
 rollout that reaches the trap ends there at no cost-to-go.
 
 The escort is a candidate too: when no macro-action beats its cost-to-go from now, the attacker
-makes ``mpc-p1``'s move (this planner is an ``mpc-p1`` that only moves when escorting pays),
-so the plan is never worse than moving all the time, by its own measure. A plan is followed
-until its chosen end, or ``replan_every`` sensor periods, or until the victim strays more than
-``replan_tolerance`` (length) from the predicted path, whichever comes first.
+makes ``mpc-p2``'s move (this planner is an ``mpc-p2`` that stands still for longer when the
+rollouts say it pays), so the plan is never worse than escorting, by its own measure; after
+the victim strayed from a macro-action's predicted path it escorts until the next replan. A
+plan is followed until its chosen end, or ``replan_every`` sensor periods, or until the victim
+strays more than ``replan_tolerance`` (length) from the predicted path, whichever comes first.
 
-The turning radius under attack is learned, not set: at reset the predictor is asked how fast
-an attacker holding one spot in the victim's frame can turn it (the largest sustained turn rate
-over a grid of spots, ``turn_probe_s`` seconds), and the speed is the victim's estimated one.
+The turning radius under attack is learned, not set: the predictor is asked how tightly an
+attacker holding one spot in the victim's frame can turn it (``AttackPlanner.
+probe_turn_radius``), at the victim's estimated speed.
 
 The start is part of the plan, as for every MPC planner: the attack starts at the point p_s on
 T_g (between the victim's start and the entry point p_e of Definition 1) from which the victim's
@@ -44,11 +45,11 @@ from numpy.typing import NDArray
 
 from mpcattack.geometry import dubins_length
 from mpcattack.planners.attack import Decision
-from mpcattack.planners.mpc_p1 import MPCP1
+from mpcattack.planners.mpc_p2 import MPCP2
 from mpcattack.planners.prediction import Predictor
 
 
-class MacroP2(MPCP1):
+class MacroP2(MPCP2):
     name = "macro-p2"
     approach_first = False  # getting into place is part of the plan
 

@@ -264,6 +264,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.number("smoother_accel", gt=0, default=tracker_accel),
         t.integer("score_folds", ge=2, le=20, default=5),
         t.boolean("with_obstacles", default=False),
+        t.string("excitation", ("algorithm1", "dwell"), default="algorithm1"),
     )
     t.finish()
 

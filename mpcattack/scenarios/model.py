@@ -102,6 +102,7 @@ class LearningConfig:
     smoother_accel: float  # length/s^2, the same std for the offline RTS smoother that builds J
     score_folds: int  # K of the K-fold out-of-fold predictions that score the model
     with_obstacles: bool  # learn among the static obstacles (default: in the open, as the paper)
+    excitation: str = "algorithm1"  # "algorithm1": the paper's; "dwell": plus dwell probes
 
 
 @dataclass(frozen=True)
