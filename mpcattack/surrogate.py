@@ -10,10 +10,7 @@
   the learned Q_out drives the victim (it turns by ``delta_theta`` and moves ``delta_s`` along
   ``theta + CHORD_FACTOR * delta_theta``); outside, it blends into plain go-to-goal motion
   toward p^_g at the current speed, turning toward the goal by at most the largest heading
-  change the data showed (``model.turn_limit_``, smoothly saturated with tanh), and with the
-  turn rate changing from the current one by at most the largest change over one period the
-  data showed (``model.turn_rate_step_``, also through tanh): a victim that leaves an
-  obstacle behind turns back toward its goal with the inertia it has, not at once.
+  change the data showed (``model.turn_limit_``, smoothly saturated with tanh).
 
 ``pose = [x, y, theta]``, ``vel = [v, omega, a]`` (speed, turn rate, the speed's acceleration),
 ``p_a = [x, y]``; lengths in the scenario unit, angles in rad.
@@ -98,10 +95,6 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
     if model.turn_limit_:
         free_turn = model.turn_limit_ * ca.tanh(free_turn / model.turn_limit_)
-    if model.turn_rate_step_:  # the turn rate moves toward the goal's by a bounded step
-        step = model.turn_rate_step_
-        rate = vel[1] + step * ca.tanh((free_turn / T - vel[1]) / step)
-        free_turn = T * rate
     ds = gate * q[0] + (1 - gate) * vel[0] * T
     turn = gate * q[1] + (1 - gate) * free_turn
     direction = pose[2] + CHORD_FACTOR[model.kinematics] * gate * q[1] + (1 - gate) * free_turn

@@ -215,26 +215,10 @@ def test_step_continuous_across_the_boundary(sur):
 
 
 # ---- the victim's next state -------------------------------------------------------------------
-def _go_to_goal_turn(pose, vel, model):
-    """The free victim turns toward the goal by at most ``turn_limit_`` (tanh-saturated) per
-    period, its turn rate moving from ``vel``'s by at most ``turn_rate_step_`` (tanh too)."""
+def _go_to_goal_turn(pose, limit):
+    """The free victim turns toward the goal by at most ``limit`` (tanh-saturated) per period."""
     to_goal = np.asarray(GOAL) - pose[:, :2]
-    limit, step = model.turn_limit_, model.turn_rate_step_
-    turn = limit * np.tanh(wrap(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - pose[:, 2]) / limit)
-    return T * (vel[:, 1] + step * np.tanh((turn / T - vel[:, 1]) / step))
-
-
-def test_turn_rate_step_is_the_largest_one_period_change_of_the_turn_rate(model):
-    q, y = _synthetic(150, seed=0)
-    assert model.turn_rate_step_ == pytest.approx(np.max(np.abs(y[:, 1] / T - q[:, 2])))
-
-
-def test_outside_the_sector_the_turn_rate_changes_by_at_most_the_learned_step(model, sur):
-    n = 200
-    pose, vel = states(n, seed=61)
-    p_a = place(pose, np.full(n, 3 * D), np.zeros(n))  # far beyond the sector
-    _, next_vel = step(sur, pose, vel, p_a)
-    assert np.all(np.abs(next_vel[:, 1] - vel[:, 1]) <= model.turn_rate_step_ * (1 + 1e-6))
+    return limit * np.tanh(wrap(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - pose[:, 2]) / limit)
 
 
 CHORD = {"unicycle": 0.5, "holonomic": 1.0}  # the displacement's share of the heading change
@@ -259,7 +243,7 @@ def test_outside_the_sector_goes_to_goal(model, sur, sur_holonomic, kinematics, 
     (q,) = run(s.q_out, pose, vel, p_a)
     next_pose, next_vel = step(s, pose, vel, p_a)
     v = vel[:, 0]
-    free = _go_to_goal_turn(pose, vel, model)
+    free = _go_to_goal_turn(pose, model.turn_limit_)
     target = pose[:, :2] + (v * T)[:, None] * unit(pose[:, 2] + free)
     err = np.hypot(*(next_pose[:, :2] - target).T)
     # |ds u(dir) - vT u(free)| <= |ds - vT| + vT |dir - free|, each a gate share of the model's
@@ -284,7 +268,7 @@ def test_inside_the_sector_follows_the_model(model, kinematics, sur, sur_holonom
     assert np.all(g > 0.99)
     (q,) = run(s.q_out, pose, vel, p_a)
     next_pose, next_vel = step(s, pose, vel, p_a)
-    free = _go_to_goal_turn(pose, vel, model)
+    free = _go_to_goal_turn(pose, model.turn_limit_)
     rest = 1 - g
     # the heading turns by delta_theta
     turn = next_pose[:, 2] - pose[:, 2]
@@ -320,8 +304,6 @@ def test_step_at_a_hand_point(model, sur, sur_holonomic, kinematics):
     g = sigmoid(k * (D - 1.0)) * sigmoid(k * np.sin(HI)) * sigmoid(k * np.sin(-LO))
     # goal (12, 12) seen from the origin at pi/4; the free turn saturates at the data's limit
     free = model.turn_limit_ * math.tanh(math.pi / 4 / model.turn_limit_)
-    # the turn rate, 0 now, moves toward free / T by at most the data's step (tanh-saturated)
-    free = T * model.turn_rate_step_ * math.tanh(free / T / model.turn_rate_step_)
     ds = g * q[0] + (1 - g) * 0.5 * T
     direction = c * g * q[1] + (1 - g) * free
     turn = g * q[1] + (1 - g) * free

@@ -99,9 +99,6 @@ class AvoidanceModel:
     expansions_: list[RBFExpansion] = field(default_factory=list)
     hyperparameters_: list[dict[str, float]] = field(default_factory=list)
     turn_limit_: float | None = None  # largest |delta_theta| seen in the data, rad per T~
-    # largest change of the turn rate over one period in the data, |delta_theta / T~ - v2|,
-    # rad/s (None: no T~); the surrogate's go-to-goal fallback turns no faster than this allows
-    turn_rate_step_: float | None = None
     provenance_: dict | None = None  # packages, BLAS and threads of the fit (provenance())
     svr_tol: float = SVR_TOL
     tie_band: float = TIE_BAND
@@ -115,9 +112,6 @@ class AvoidanceModel:
         if len(x) != len(y) or y.ndim != 2 or y.shape[1] != len(Q_OUT):
             raise ValueError(f"q_out: expected shape ({len(x)}, {len(Q_OUT)}), got {y.shape}")
         self.turn_limit_ = float(np.max(np.abs(y[:, 1])))
-        if self.sensor_period:
-            rate = y[:, 1] / self.sensor_period - np.asarray(q_in, dtype=float)[:, 2]
-            self.turn_rate_step_ = float(np.max(np.abs(rate)))
         if len(x) < 2 * self.cv:
             raise ValueError(f"q_in: need at least {2 * self.cv} samples, got {len(x)}")
         xs = StandardScaler().fit(x)
@@ -171,8 +165,8 @@ class AvoidanceModel:
         with weights refit by least squares to the full model on its own centres and SVs."""
         out = AvoidanceModel(**{k: getattr(self, k) for k in (
             "param_grid", "cv", "random_state", "kinematics", "detection_radius",
-            "detection_angle", "goal", "sensor_period", "turn_limit_", "turn_rate_step_",
-            "provenance_", "svr_tol", "tie_band")}, info=dict(self.info))
+            "detection_angle", "goal", "sensor_period", "turn_limit_", "provenance_",
+            "svr_tol", "tie_band")}, info=dict(self.info))
         for e in self.expansions_:
             w = np.sqrt(e.scale)
             k = min(n_centres, len(e.coef))
@@ -214,8 +208,7 @@ class AvoidanceModel:
             "goal": None if self.goal is None else list(self.goal),
             "sensor_period": self.sensor_period, "hyperparameters": self.hyperparameters_,
             "cv": self.cv, "random_state": self.random_state, "info": self.info,
-            "turn_limit": self.turn_limit_, "turn_rate_step": self.turn_rate_step_,
-            "svr_tol": self.svr_tol, "tie_band": self.tie_band,
+            "turn_limit": self.turn_limit_, "svr_tol": self.svr_tol, "tie_band": self.tie_band,
             "provenance": self.provenance_,
         }
 
@@ -269,7 +262,6 @@ class AvoidanceModel:
         )
         model.hyperparameters_ = meta["hyperparameters"]
         model.turn_limit_ = meta.get("turn_limit")
-        model.turn_rate_step_ = meta.get("turn_rate_step")
         model.svr_tol = meta.get("svr_tol", SVR_TOL)
         model.tie_band = meta.get("tie_band", TIE_BAND)
         model.provenance_ = meta.get("provenance")
