@@ -45,7 +45,7 @@ def test_macro_p2_counts_its_active_steps_exactly_and_keeps_p2s_constraints(dwa_
     outcomes = []
     for seed in range(20):
         result = run_attack(sc, make_victim("dwa"), "macro-p2", knowledge_from(model),
-                            (5.0, 12.0), seed=seed, planner_options={"codegen": False})
+                            (5.0, 12.0), seed=seed)
         m, traj = result.metrics, result.trajectory
         a_s = m["attack_start"]
         assert a_s is not None
