@@ -44,11 +44,12 @@ from mpcattack.geometry import (
     wrap_angle,
 )
 from mpcattack.planners.base import Knowledge, Observation
-from mpcattack.planners.prediction import Predictor
+from mpcattack.planners.prediction import Predictor, from_body
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimEstimate, VictimTracker
 
 TURN_PROBE_S = 2.0  # s, how long the turning-radius probe holds the attacker at each spot
+RECHOOSE = 1.05  # a planned start is chosen again when the victim's speed grew by this factor
 
 
 @dataclass(frozen=True)
@@ -208,42 +209,47 @@ class AttackPlanner:
         along = float(pre @ u)
         side = np.sqrt(max((self.radius + self.eta) ** 2 - along**2, 0.0))
         self.wait_spot = self.start_point + along * u + side * self.far
-        # where the attacker waits (or shadows) for a victim at p_s, relative to p_s
+        # where the attacker waits (or shadows) for a victim at p_s, relative to p_s, and how
+        # far that is from the pre-attack position it moves to at a_s
         self.start_offset = self._waiting_target(pose) - self.start_point
+        self.approach_gap = float(np.hypot(*(self.start_offset - pre)))
 
     def probe_turn_radius(self, speed: float) -> float:
         """The tightest turning radius (length) the predictor gives a victim at ``speed``
-        heading straight, against an attacker holding one spot of a grid in its frame (inside
-        the learned sector) for ``TURN_PROBE_S`` seconds: its path length over its heading
-        change, for the spot that turns it most."""
+        heading straight, against an attacker that starts at one spot of a grid in its frame
+        (inside the learned sector) and keeps to that spot at its speed mu for
+        ``TURN_PROBE_S`` seconds: the victim's path length over its heading change, for the
+        spot that turns it most."""
         n = max(1, int(round(TURN_PROBE_S / self.period)))
         dist = np.linspace(max(self.eta, 0.3 * self.radius), 0.9 * self.radius, 4)
         brg = np.linspace(0.9 * self.alpha[0], 0.9 * self.alpha[1], 9)
         offsets = np.array([(d * np.cos(b), d * np.sin(b)) for d in dist for b in brg])
-        pose = np.array([0.0, 0.0, 0.0])
-        vel = np.array([speed, 0.0, 0.0])
-        plans = self.predictor.pursue_offsets(pose, vel, offsets[0], offsets, n, np.inf)
-        poses = np.tile(pose, (len(offsets), 1))
-        vels = np.tile(vel, (len(offsets), 1))
+        poses = np.zeros((len(offsets), 3))  # at the origin, heading along x
+        vels = np.tile([speed, 0.0, 0.0], (len(offsets), 1))
+        p_a = offsets.copy()
         turned, travelled = np.zeros(len(offsets)), np.zeros(len(offsets))
-        for j in range(n):
-            nxt, vels = self.predictor.step_many(poses, vels, plans[:, :, j])
+        for _ in range(n):
+            nxt, vels = self.predictor.step_many(poses, vels, p_a)
             turned += wrap_angle(nxt[:, 2] - poses[:, 2])
             travelled += np.hypot(*(nxt[:, :2] - poses[:, :2]).T)
             poses = nxt
+            delta = from_body(poses, offsets) - p_a
+            gap = np.maximum(np.hypot(*delta.T), 1e-12)
+            p_a = p_a + delta * np.minimum(1.0, self.reach / gap)[:, None]
         best = int(np.argmax(np.abs(turned)))
         return float(travelled[best] / max(abs(turned[best]), 1e-6))
 
     def _choose_start(self, speed: float) -> None:
         """p_s: the point on T_g between the victim's start and p_e from which the victim's
-        predicted path to the trap is shortest: it drives on along T_g while the attacker gets
-        into place (``D^`` at the relative speed), then turns at ``turn_radius`` and goes
-        straight (P1's objective, C_s counted from a_s, with what was learned of the victim)."""
+        predicted path to the trap is shortest: it drives on along T_g while the attacker moves
+        from where it waits into the pre-attack position (at mu), then turns at
+        ``turn_radius`` and goes straight (P1's objective, C_s counted from a_s, with what was
+        learned of the victim)."""
         self.turn_radius = self.probe_turn_radius(speed)
         u = self.track_dir
         room = float((self.entry.position - self.start) @ u)
         leads = np.arange(0.0, max(room, 0.0) + 1e-9, 0.25 * self.sc.attack.entry_threshold)
-        approach = self.radius / max(self.mu - speed, 0.1 * self.mu) * speed
+        approach = speed * self.approach_gap / self.mu
         points = self.entry.position + (approach - leads)[:, None] * u
         poses = np.column_stack([points, np.full(len(points), np.arctan2(u[1], u[0]))])
         path = approach + dubins_length(poses, self.trap, self.turn_radius)
@@ -257,11 +263,12 @@ class AttackPlanner:
         gets there. C_s is counted from a_s, so an attack started while the attacker is still
         on its way only adds the victim's unperturbed drive to the path. Until the victim is
         seen moving, p_s stays. A planned start (``lead=None``) is chosen first, once the
-        victim is seen at more than half its top speed (:meth:`_choose_start`)."""
+        victim is seen moving, and chosen again each time its estimated speed has grown by
+        ``RECHOOSE`` since (:meth:`_choose_start`; the turning radius scales with the speed)."""
         speed = float(now.vel[0])
-        if self.planned_start and self.turn_radius is None:
-            if not speed > 0.5 * self.sc.victim.max_speed:
-                return
+        if self.planned_start and speed > 0.0 and (
+                self.turn_radius is None or speed > RECHOOSE * self.chosen_at):
+            self.chosen_at = speed
             self._choose_start(speed)
         if self.start_lead == 0.0 or not speed > 0.0:
             return
