@@ -19,6 +19,8 @@ from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
 
+ORACLE_LABEL = " (oracle)"  # after the planner's name: it predicted with the true victim
+
 
 @dataclass
 class AttackResult:
@@ -112,7 +114,7 @@ def run_attack(
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
     traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(
         max_steps, desc=f"attack ({agent.name}, control periods)")
-    label = agent.name + (" (oracle)" if knowledge.predictor is not None
+    label = agent.name + (ORACLE_LABEL if knowledge.predictor is not None
                           else " (oracle model)" if knowledge.oracle else "")
     traj.meta.update(planner=label, attack_start=agent.attack_start)
     metrics = attack_metrics(

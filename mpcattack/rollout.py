@@ -98,7 +98,12 @@ def position_errors(model: BatchPredictor, truth: BatchPredictor, episodes: Epis
                     period: float, horizons_s=HORIZONS_S) -> dict[str, dict[str, float]]:
     """``{"1": {"median", "p90"}, ...}``: the position error of ``model`` against ``truth``
     after each horizon (s), over the episodes."""
-    gap = np.hypot(*(rollouts(model, episodes) - rollouts(truth, episodes)).transpose(2, 0, 1))
+    return _errors(rollouts(model, episodes), rollouts(truth, episodes), period, horizons_s)
+
+
+def _errors(paths: NDArray, true_paths: NDArray, period: float,
+            horizons_s=HORIZONS_S) -> dict[str, dict[str, float]]:
+    gap = np.hypot(*(paths - true_paths).transpose(2, 0, 1))
     out = {}
     for h in horizons_s:
         e = gap[:, int(round(h / period)) - 1]
@@ -109,38 +114,53 @@ def position_errors(model: BatchPredictor, truth: BatchPredictor, episodes: Epis
 def sideways_push(predictor: BatchPredictor, episodes: Episodes, period: float,
                   horizon_s: float = PUSH_HORIZON_S) -> NDArray[np.float64]:
     """Signed displacement (n,) normal to each episode's start heading after ``horizon_s``."""
-    p = rollouts(predictor, episodes)[:, int(round(horizon_s / period)) - 1]
+    return _push(rollouts(predictor, episodes), episodes, period, horizon_s)
+
+
+def _push(paths: NDArray, episodes: Episodes, period: float,
+          horizon_s: float = PUSH_HORIZON_S) -> NDArray[np.float64]:
+    p = paths[:, int(round(horizon_s / period)) - 1]
     th = episodes.poses[:, 2]
     rel = p - episodes.poses[:, :2]
     return -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
 
 
-def rollout_error(model, scenario: Scenario, victim: Victim, n: int = 60,
-                  seed: int = 0) -> dict:
-    """The rollout error of the learned ``model`` (an ``AvoidanceModel``, predicting through
-    the surrogate the planners use) against ``victim``, ``n`` episodes of each kind."""
-    learned, truth = Predictor(model), VictimOracle(scenario, victim)
+def rollout_errors(models: list, scenario: Scenario, victim: Victim, n: int = 60,
+                   seed: int = 0) -> list[dict]:
+    """The rollout error of each learned model (an ``AvoidanceModel``, predicting through the
+    surrogate the planners use) against ``victim``, ``n`` episodes of each kind, the same
+    episodes and true rollouts for all."""
+    truth = VictimOracle(scenario, victim)
     period = scenario.timing.sensor_period
-    out: dict = {"episodes": n, "seed": seed, "unit": scenario.length_unit}
+    out = [{"episodes": n, "seed": seed, "unit": scenario.length_unit} for _ in models]
+    learned = [Predictor(model) for model in models]
     for i, kind in enumerate(KINDS):
         episodes = sample_episodes(scenario, victim, kind, n, seed + 7919 * i)
-        out[kind] = position_errors(learned, truth, episodes, period)
-        if kind == "standing":
-            true_push = sideways_push(truth, episodes, period)
-            model_push = sideways_push(learned, episodes, period)
-            out["push"] = {"horizon_s": PUSH_HORIZON_S,
-                           "true_median": float(np.median(np.abs(true_push))),
-                           "predicted_median": float(np.median(np.abs(model_push))),
-                           "same_side": float(np.mean(np.sign(true_push)
-                                                      == np.sign(model_push)))}
+        true_paths = rollouts(truth, episodes)
+        true_push = _push(true_paths, episodes, period)
+        for result, predictor in zip(out, learned, strict=True):
+            paths = rollouts(predictor, episodes)
+            result[kind] = _errors(paths, true_paths, period)
+            if kind == "standing":
+                push = _push(paths, episodes, period)
+                result["push"] = {"horizon_s": PUSH_HORIZON_S,
+                                  "true_median": float(np.median(np.abs(true_push))),
+                                  "predicted_median": float(np.median(np.abs(push))),
+                                  "same_side": float(np.mean(np.sign(true_push)
+                                                             == np.sign(push)))}
     return out
+
+
+def rollout_error(model, scenario: Scenario, victim: Victim, n: int = 60,
+                  seed: int = 0) -> dict:
+    """:func:`rollout_errors` of one model."""
+    return rollout_errors([model], scenario, victim, n, seed)[0]
 
 
 def with_rollout_error(metrics: dict, model, oracle_model, scenario: Scenario, victim: Victim,
                        seed: int = 0) -> dict:
     """``learn``'s metrics with the rollout error of the learned model (``rollout_error``) and
     of the model fitted on true states (``oracle.rollout_error``), on the same episodes."""
-    out = {**metrics, "rollout_error": rollout_error(model, scenario, victim, seed=seed)}
-    out["oracle"] = {**metrics.get("oracle", {}),
-                     "rollout_error": rollout_error(oracle_model, scenario, victim, seed=seed)}
-    return out
+    learned, oracle = rollout_errors([model, oracle_model], scenario, victim, seed=seed)
+    return {**metrics, "rollout_error": learned,
+            "oracle": {**metrics.get("oracle", {}), "rollout_error": oracle}}

@@ -35,6 +35,8 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
+from mpcattack.experiment import ORACLE_LABEL as ORACLE  # a planner on the true victim
+
 # The paper's numbers (DESIGN.md section 5), keyed by (scenario, victim, planner, trap), in the
 # scenario's length unit; "horizon" is the paper's step count of the attack.
 PAPER = {
@@ -165,7 +167,6 @@ def options_by_planner(pairs: list[str], planners: list[str]) -> dict[str, dict]
     return out
 
 
-ORACLE = " (oracle)"  # the label of a planner predicting with the true victim
 
 
 def run_path(out: Path, planner: str, trap, seed: int) -> Path:

@@ -116,6 +116,7 @@ class AttackPlanner:
         self.track_dir = u
         self.far = -left if float((self.trap - self.start) @ left) > 0 else left
         self.turn_radius: float | None = None  # under attack, learned (_choose_start)
+        self.chosen_at = 0.0  # the victim's estimated speed when the start was last chosen
         self._set_start(self.lead)
         self.command = np.zeros(2)
         self.phase = "wait" if self.start_rule == "entry" else "approach"

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from mpcattack.geometry import dubins_length
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc_p2 import MPCP2
-from mpcattack.planners.prediction import Predictor
+from mpcattack.planners.prediction import Predictor, from_body
 
 
 class MacroP2(MPCP2):
@@ -112,11 +112,11 @@ class MacroP2(MPCP2):
         self.replans += 1
         if keep is None:  # the victim left the predicted path: escort until the next replan
             self.strays += 1
-            self.plan = {"kind": "escort", "age": 0, "end": self.replan_every}
-            return self._follow(d)
+            return self._escort(d)
         # standing still, the current plan's waypoint, and the grid
         current = [self.plan["waypoint"]] if self.plan and self.plan["kind"] == "macro" else []
-        waypoints = np.vstack([d.attacker, *current, self._waypoints(d.next_pose)])
+        grid = from_body(np.tile(d.next_pose, (len(self.grid), 1)), self.grid)
+        waypoints = np.vstack([d.attacker, *current, grid])
         victim, attacker = self.roller.waypoint_rollouts(
             d.next_pose, d.next_vel, d.attacker, waypoints, self.n_roll, self.reach)
         k, n = victim.shape[:2]
@@ -136,10 +136,14 @@ class MacroP2(MPCP2):
         b, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
         escort = float(self.cost_to_go(d.next_pose[None], d.attacker[None], speed)[0])
         if not cost[b, j] < escort:
-            self.plan = {"kind": "escort", "age": 0, "end": self.replan_every}
-            return self._follow(d)
+            return self._escort(d)
         self.plan = {"kind": "macro", "age": 0, "end": int(j), "waypoint": waypoints[b],
                      "path": victim[b, :, :2]}
+        return self._follow(d)
+
+    def _escort(self, d: Decision) -> NDArray[np.float64]:
+        """Escort (mpc-p2's move) until the next replan."""
+        self.plan = {"kind": "escort", "age": 0, "end": self.replan_every}
         return self._follow(d)
 
     def _keep_plan(self, d: Decision) -> bool | None:
@@ -163,11 +167,6 @@ class MacroP2(MPCP2):
         if not move.any():
             self.idle_decisions += 1
         return move
-
-    def _waypoints(self, pose: NDArray[np.float64]) -> NDArray[np.float64]:
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        g = self.grid
-        return pose[:2] + np.column_stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]])
 
 
 __all__ = ["MacroP2"]

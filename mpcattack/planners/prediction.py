@@ -154,10 +154,9 @@ class Predictor(BatchPredictor):
             self._macros[(n, k)] = compiled(mapped) if self.codegen else mapped
         start = np.concatenate([np.asarray(pose, float), np.asarray(vel, float),
                                 np.asarray(attacker, float)])
-        out = self._macros[(n, k)](np.tile(start[:, None], (1, k)), np.repeat(w.T, n, axis=1),
-                                   reach)
-        out = np.asarray(out[1] if isinstance(out, tuple | list) else out)
-        rows = out.reshape(5, k, n)  # each block of n columns is one waypoint's rollout
+        _, out = self._macros[(n, k)](np.tile(start[:, None], (1, k)),
+                                      np.repeat(w.T, n, axis=1), reach)
+        rows = np.asarray(out).reshape(5, k, n)  # each block of n columns is one waypoint's rollout
         return rows[:3].transpose(1, 2, 0), rows[3:].transpose(1, 2, 0)
 
     def _macro_step(self) -> ca.Function:
