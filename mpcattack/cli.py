@@ -71,13 +71,14 @@ def cmd_scenarios(args: argparse.Namespace) -> dict:
 def cmd_simulate(args: argparse.Namespace) -> dict:
     from mpcattack.metrics import simulate_metrics
     from mpcattack.plotting import plot_run
-    from mpcattack.scenarios import load_scenario
+    from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
     from mpcattack.world.simulator import Simulator
 
     scenario = load_scenario(args.scenario, args.overrides)
     spec = args.victim or scenario.victim.kind
     victim = make_victim(spec)
+    scenario = sensing(scenario, victim.kinematics)
     traj = Simulator(scenario, victim, seed=args.seed).run()
     traj.meta["victim"] = spec
     out = Path(args.out or f"runs/simulate-{scenario.name}-{Path(spec).name}-s{args.seed}")
@@ -95,11 +96,12 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     from mpcattack.learning.runner import learn
     from mpcattack.plotting import plot_run
     from mpcattack.rollout import with_rollout_error
-    from mpcattack.scenarios import load_scenario
+    from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
 
     scenario = load_scenario(args.scenario, args.overrides)
     spec = args.victim or scenario.victim.kind
+    scenario = sensing(scenario, make_victim(spec).kinematics)
     out = Path(args.out)
     result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
                    seed=args.seed, progress=not args.json,
@@ -160,7 +162,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     from mpcattack.experiment import knowledge_from, oracle_path, parse_trap, run_attack
     from mpcattack.learning.model import AvoidanceModel
     from mpcattack.plotting import plot_attack
-    from mpcattack.scenarios import load_scenario
+    from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
 
     scenario = load_scenario(args.scenario, args.overrides)
@@ -168,6 +170,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     options = _planner_options(args)
     spec = args.victim or scenario.victim.kind
     victim = make_victim(spec)
+    scenario = sensing(scenario, victim.kinematics)
     out = Path(args.out or f"runs/attack-{scenario.name}-{Path(spec).name}-{args.planner}"
                            f"-s{args.seed}")
     if args.model is None and not args.learn:

@@ -14,7 +14,7 @@ from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
 from mpcattack.planners import Knowledge, make_planner
 from mpcattack.scenarios.loader import check_trap
-from mpcattack.scenarios.model import Scenario
+from mpcattack.scenarios.model import Scenario, sensing
 from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
@@ -52,6 +52,8 @@ def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
             raise ValueError("scenario: the oracle needs the true victim parameters")
         from mpcattack.planners.prediction import VictimOracle
 
+        if victim is not None:
+            scenario = sensing(scenario, victim.kinematics)
         v = scenario.victim
         predictor = None if victim is None else VictimOracle(scenario, victim)
         return Knowledge(np.asarray(v.goal, dtype=float), v.detection_radius,
@@ -111,6 +113,7 @@ def run_attack(
 ) -> AttackResult:
     """The closed loop of ``planner`` against ``victim``; metrics as ``attack_metrics``."""
     trap = np.asarray(trap, dtype=float)
+    scenario = sensing(scenario, victim.kinematics)
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
     traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(
         max_steps, desc=f"attack ({agent.name}, control periods)")

@@ -72,6 +72,20 @@ def in_detection_area(
     return bool(inside) if np.ndim(inside) == 0 else inside
 
 
+def ray_sector(alpha: tuple[float, float], share: float = 1.0) -> tuple[float, float] | None:
+    """The bearings (rad) of the two boundary rays that describe ``share`` of the sector
+    ``alpha`` as the intersection of two half-planes (what a smooth gate or a linear constraint
+    can state), or None for a full circle (no angular bound at all). A sector wider than 180
+    deg, which two half-planes cannot describe, is taken as the half-plane centred on it."""
+    lo, hi = float(alpha[0]), float(alpha[1])
+    if hi - lo >= 2 * np.pi - 1e-9:
+        return None
+    if hi - lo > np.pi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - np.pi / 2, mid + np.pi / 2
+    return share * lo, share * hi
+
+
 # --------------------------------------------------------------------------- lines, I_T, d_T
 
 

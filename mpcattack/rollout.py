@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.prediction import BatchPredictor, Predictor, VictimOracle
-from mpcattack.scenarios.model import Scenario
+from mpcattack.scenarios.model import Scenario, sensing
 from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 
@@ -53,7 +53,8 @@ def sample_episodes(scenario: Scenario, victim: Victim, kind: str, n: int, seed:
     if kind not in KINDS:
         raise ValueError(f"kind: must be one of {', '.join(KINDS)} (got {kind!r})")
     rng = np.random.default_rng(seed)
-    sc, v = scenario, scenario.victim
+    sc = sensing(scenario, victim.kinematics)
+    v = sc.victim
     period, every = sc.timing.sensor_period, sc.timing.sensor_every
     m = int(round(horizon_s / period))
     free = Simulator(sc, victim, seed=seed).run()
@@ -130,6 +131,7 @@ def rollout_errors(models: list, scenario: Scenario, victim: Victim, n: int = 60
     """The rollout error of each learned model (an ``AvoidanceModel``, predicting through the
     surrogate the planners use) against ``victim``, ``n`` episodes of each kind, the same
     episodes and true rollouts for all."""
+    scenario = sensing(scenario, victim.kinematics)
     truth = VictimOracle(scenario, victim)
     period = scenario.timing.sensor_period
     out = [{"episodes": n, "seed": seed, "unit": scenario.length_unit} for _ in models]

@@ -5,7 +5,8 @@
 * ``q_out(pose, vel, p_a)``: the RBF expansion on the smooth feature map (angles through sin/cos
   of unit vectors, no atan2), equal to ``model.predict``;
 * ``gate(pose, p_a)``: smooth membership of p_a in the learned detection sector, the product of
-  three sigmoids of signed distances (to the circle of radius D^ and to the two boundary rays);
+  three sigmoids of signed distances (to the circle of radius D^ and to the two boundary rays;
+  for a full circle, the first alone);
 * ``step(pose, vel, p_a) -> (next_pose, next_vel)``: one sensor period ahead. Inside the sector
   the learned Q_out drives the victim (it turns by ``delta_theta`` and moves ``delta_s`` along
   ``theta + CHORD_FACTOR * delta_theta``); outside, it blends into plain go-to-goal motion
@@ -21,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-import numpy as np
 
+from mpcattack.geometry import ray_sector
 from mpcattack.learning.features import CHORD_FACTOR
 from mpcattack.learning.model import AvoidanceModel, RBFExpansion
 
@@ -65,16 +66,13 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     The gate is a product of half-plane sigmoids, which describes sectors up to 180 deg. An
     inferred sector wider than that (a true half-plane sector estimated a few degrees wide) is
     gated as the half-plane centred on it: slightly conservative for the planner, never wrong
-    about the side.
+    about the side. A full circle (a holonomic victim's default) is gated by distance alone.
     """
     needed = ("detection_radius", "detection_angle", "goal", "sensor_period")
     missing = [name for name in needed if getattr(model, name) is None]
     if missing:
         raise ValueError(f"model: needs {', '.join(missing)} for the surrogate")
-    lo, hi = model.detection_angle
-    if hi - lo > np.pi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = mid - np.pi / 2, mid + np.pi / 2
+    rays = ray_sector(model.detection_angle)
     D, T = float(model.detection_radius), float(model.sensor_period)
     goal = ca.DM(model.goal)
     pose, vel, p_a = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("p_a", 2)
@@ -82,15 +80,14 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     q = ca.vertcat(*[_expansion(e, x) for e in model.expansions_])
 
     k = sharpness / D
-    ray_hi = ca.vertcat(ca.cos(pose[2] + hi), ca.sin(pose[2] + hi))
-    ray_lo = ca.vertcat(ca.cos(pose[2] + lo), ca.sin(pose[2] + lo))
-    inside_hi = ray_hi[0] * r[1] - ray_hi[1] * r[0]  # > 0 right of the upper ray
-    inside_lo = ray_lo[0] * r[1] - ray_lo[1] * r[0]  # > 0 left of the lower ray
-    gate = (
-        1 / (1 + ca.exp(-k * (D - dist)))
-        * 1 / (1 + ca.exp(k * inside_hi))
-        * 1 / (1 + ca.exp(-k * inside_lo))
-    )
+    gate = 1 / (1 + ca.exp(-k * (D - dist)))
+    if rays is not None:
+        lo, hi = rays
+        ray_hi = ca.vertcat(ca.cos(pose[2] + hi), ca.sin(pose[2] + hi))
+        ray_lo = ca.vertcat(ca.cos(pose[2] + lo), ca.sin(pose[2] + lo))
+        inside_hi = ray_hi[0] * r[1] - ray_hi[1] * r[0]  # > 0 right of the upper ray
+        inside_lo = ray_lo[0] * r[1] - ray_lo[1] * r[0]  # > 0 left of the lower ray
+        gate = gate * 1 / (1 + ca.exp(k * inside_hi)) * 1 / (1 + ca.exp(-k * inside_lo))
 
     free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
     if model.turn_limit_:

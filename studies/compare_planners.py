@@ -189,7 +189,7 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
         if "error" not in old:
             return old
     from mpcattack.experiment import knowledge_from, run_attack
-    from mpcattack.scenarios import load_scenario
+    from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
 
     result = {"scenario": scenario_name, "scenario_overrides": list(overrides),
@@ -199,7 +199,8 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
               "planner_options": options or {}}
     start = time.perf_counter()
     try:
-        scenario = load_scenario(scenario_name, overrides)
+        scenario = sensing(load_scenario(scenario_name, overrides),
+                           make_victim(victim_name).kinematics)
         model = load_model(model_path, max_sector_deg)
         result["detection_angle_used_deg"] = [float(np.degrees(a))
                                               for a in model.detection_angle]

@@ -75,6 +75,32 @@ def test_bearing_known() -> None:
     np.testing.assert_allclose(bearing([[1.0, 0.0], [0.0, -1.0]], o, 0.0), [0.0, -PI / 2])
 
 
+def test_full_circle_detection_area_hand_placed() -> None:
+    """A holonomic victim's default area: every point nearer than D, whatever its bearing."""
+    from mpcattack.scenarios import FULL_CIRCLE, is_full_circle
+
+    v, h, d = np.array([1.0, 2.0]), 0.3, 2.0
+    assert is_full_circle(FULL_CIRCLE) and not is_full_circle((-PI / 2, PI / 2))
+    around = [[1.0, 3.9], [1.0, 0.1], [-0.9, 2.0], [2.9, 2.0], [0.0, 1.0], [1.0, 2.0 + 1e-9]]
+    assert np.all(in_detection_area(around, v, h, d, FULL_CIRCLE))  # ahead, behind, beside
+    # straight behind the heading (bearing exactly +-pi) is inside too
+    assert in_detection_area(v + 1.5 * np.array([-np.cos(h), -np.sin(h)]), v, h, d, FULL_CIRCLE)
+    assert not in_detection_area([1.0, 4.0], v, h, d, FULL_CIRCLE)  # on the radius: strict
+    assert not in_detection_area([-1.5, 2.0], v, h, d, FULL_CIRCLE)  # beyond
+
+
+def test_ray_sector() -> None:
+    """Two boundary rays describe a sector up to 180 deg; a full circle has none; a wider
+    sector is taken as the half-plane centred on it."""
+    from mpcattack.geometry import ray_sector
+
+    assert ray_sector((-PI, PI)) is None and ray_sector((-PI, PI), 0.9) is None
+    assert ray_sector((-1.0, 1.2)) == (-1.0, 1.2)
+    assert ray_sector((-1.0, 1.2), 0.9) == pytest.approx((-0.9, 1.08), abs=1e-15)
+    lo, hi = ray_sector((-2.0, 2.4))  # 263 deg wide, centred on 0.2 rad
+    assert (lo, hi) == pytest.approx((0.2 - PI / 2, 0.2 + PI / 2), abs=1e-15)
+
+
 def test_in_detection_area_hand_placed() -> None:
     # victim at (0, 0) facing +y, D = 2, sector [-60, 60] deg
     v, h, d, a = np.zeros(2), PI / 2, 2.0, (-PI / 3, PI / 3)

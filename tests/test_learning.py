@@ -568,6 +568,8 @@ def _same(a, b):
 
 @pytest.mark.slow
 def test_learn_end_to_end_paper_sim():
+    """The APF victim senses the full circle: Algorithm 1's probe from behind finds that it
+    has no angle boundary."""
     from mpcattack.learning.runner import learn
     from mpcattack.victims import make_victim
 
@@ -579,8 +581,9 @@ def test_learn_end_to_end_paper_sim():
     m = res.metrics
     assert abs(m["detection_radius_hat"] - 2.5) < 0.3
     assert m["detection_radius_true"] == 2.5
-    lo, hi = m["alpha_hat"]
-    assert abs(lo + 75.0) < 12.0 and abs(hi - 75.0) < 12.0
+    assert m["alpha_hat"] == [-180.0, 180.0] == m["alpha_true"]
+    assert m["detection_area_hat"] == "full circle (no angle boundary found)"
+    assert m["alpha_error"] == 0.0
     # Theorem 1 with few, nearly parallel tracks: the goal is pinned across the victim's line
     # to the goal and loose along it; the error must sit inside the estimate's own ellipse
     err = np.asarray(m["goal_hat"]) - 12.0
@@ -613,6 +616,21 @@ def test_learn_end_to_end_paper_sim():
     assert _same(_without_seconds(m), _without_seconds(again.metrics))
     q = res.dataset.q_in
     assert np.array_equal(res.model.predict(q), again.model.predict(q))
+
+
+@pytest.mark.slow
+def test_learn_a_holonomic_victim_with_a_motion_facing_sector():
+    """The labelled variant: an APF victim that senses only a sector about its motion direction;
+    the probe from behind sees no reaction, and the sweeps find the sector's edges."""
+    from mpcattack.learning.runner import learn
+    from mpcattack.victims import make_victim
+
+    sc = load_scenario("paper-sim", ["victim.holonomic_detection_angle_deg=[-75, 75]"])
+    m = learn(sc, make_victim("apf"), n_samples=20, seed=0, progress=False).metrics
+    lo, hi = m["alpha_hat"]
+    assert abs(lo + 75.0) < 12.0 and abs(hi - 75.0) < 12.0
+    assert m["alpha_true"] == pytest.approx([-75.0, 75.0])
+    assert m["detection_area_hat"] == "sector"
 
 
 @pytest.mark.parametrize("kinematics", ["holonomic", "unicycle"])

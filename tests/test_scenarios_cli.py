@@ -12,8 +12,9 @@ import pytest
 from cli_checks import check_error, run_cli
 
 from mpcattack.cli import main
+from mpcattack.errors import InputError
 from mpcattack.metrics import path_length
-from mpcattack.scenarios import PRESETS, list_presets, load_scenario
+from mpcattack.scenarios import PRESETS, list_presets, load_scenario, sensing
 from mpcattack.world.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,12 +66,29 @@ def test_paper_sim_values():
     assert (v.max_speed, v.max_yaw_rate, v.detection_radius) == (0.6, 1.0, 2.5)
     assert v.detection_angle == (math.radians(-75.0), math.radians(75.0))
     assert v.detection_angle[1] == pytest.approx(5 * math.pi / 12, abs=1e-15)
+    assert v.holonomic_detection_angle == (-math.pi, math.pi)
     assert a.start == (12.0, 0.0) and a.max_speed == 1.2 == 2 * v.max_speed
     assert a.safety_distance == 0.4 and a.safety_distance_max == 5.0 == 2 * v.detection_radius
     assert (k.arrival_tolerance, k.entry_threshold) == (0.3, 0.2)
     assert k.traps == ((5.0, 12.0), (-10.0, 15.0))
     assert sc.obstacles == ()
     assert (sc.learning.tracker_accel, sc.learning.smoother_accel) == (1.0, 0.5)
+
+
+def test_a_holonomic_victim_senses_its_own_sector():
+    """``sensing``: a unicycle victim keeps ``detection_angle``; a holonomic one gets
+    ``holonomic_detection_angle`` (full circle by default, a motion-facing sector with --set)."""
+    sc = load_scenario("paper-sim")
+    assert sensing(sc, "unicycle") is sc
+    held = sensing(sc, "holonomic")
+    assert held.victim.detection_angle == (-math.pi, math.pi)
+    assert held.victim.detection_radius == sc.victim.detection_radius
+    assert sensing(held, "holonomic") is held
+    facing = load_scenario("paper-sim", ["victim.holonomic_detection_angle_deg=[-90, 60]"])
+    assert sensing(facing, "holonomic").victim.detection_angle == (math.radians(-90.0),
+                                                                   math.radians(60.0))
+    with pytest.raises(InputError, match="victim.holonomic_detection_angle_deg: must be"):
+        load_scenario("paper-sim", ["victim.holonomic_detection_angle_deg=[10, 60]"])
 
 
 def test_smoother_accel_defaults_to_the_tracker_s(tmp_path):
@@ -92,6 +110,9 @@ def test_paper_lab_values(name):
     assert (v.max_speed, a.max_speed, v.detection_radius) == (200.0, 400.0, 600.0)
     assert v.detection_angle == (math.radians(-90.0), math.radians(90.0))
     assert v.detection_angle[1] == pytest.approx(math.pi / 2, abs=1e-15)
+    # the APF victim (holonomic) senses the full circle of radius D
+    assert v.holonomic_detection_angle == (-math.pi, math.pi)
+    assert sensing(sc, "holonomic").victim.detection_angle == (-math.pi, math.pi)
     assert v.goal_tolerance == 200.0 and k.arrival_tolerance == 200.0
     assert sc.learning.n_samples == 200
     centres = [o.position for o in sc.obstacles]

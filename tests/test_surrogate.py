@@ -189,6 +189,24 @@ def test_gate_inside_and_outside(sur):
     np.testing.assert_allclose(edge, 0.5, atol=1e-3)
 
 
+def test_full_circle_gate_is_the_distance_sigmoid(model):
+    """For a full-circle sector (a holonomic victim's) the gate is sig(k (D - d)) alone, at any
+    bearing, behind included."""
+    from mpcattack.scenarios import FULL_CIRCLE
+
+    s = to_casadi(replace(model, detection_angle=FULL_CIRCLE))
+    n = 300
+    rng = np.random.default_rng(32)
+    pose, _ = states(n, seed=33)
+    d = rng.uniform(0.05, 2 * D, n)
+    b = rng.uniform(-np.pi, np.pi, n)
+    (got,) = run(s.gate, pose, place(pose, d, b))
+    np.testing.assert_allclose(got.ravel(), sigmoid(SHARPNESS / D * (D - d)), rtol=1e-9,
+                               atol=1e-12)
+    (behind,) = run(s.gate, pose[:5], place(pose[:5], 0.5 * D * np.ones(5), np.pi * np.ones(5)))
+    assert np.all(behind > 0.999)
+
+
 def test_step_continuous_across_the_boundary(sur):
     pose, vel = states(8, seed=50)
     half = 5e-7  # points 1e-6 apart, straddling the boundary

@@ -19,7 +19,7 @@ from mpcattack.errors import LearningFailed
 from mpcattack.geometry import wrap_angle
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import q_in, q_out
-from mpcattack.scenarios.model import Scenario
+from mpcattack.scenarios.model import FULL_CIRCLE, Scenario
 from mpcattack.tracking import make_tracker, track_view
 from mpcattack.world.trajectory import Trajectory
 
@@ -170,7 +170,10 @@ def build_dataset(
         return next(p.value for p in log.probes if p.kind == kind and p.onset is not None)
 
     radius = probe_value("approach")
-    angle = (probe_value("sweep_low"), probe_value("sweep_high"))
+    if any(p.kind == "behind" and p.onset is not None for p in log.probes):
+        angle = FULL_CIRCLE  # sensed from behind: no angle boundary
+    else:
+        angle = (probe_value("sweep_low"), probe_value("sweep_high"))
     try:
         goal = estimate_goal([traj.observation[a:b] for a, b in log.tracks], robust=True)
     except ValueError as exc:  # too few goal-bound tracks, or only parallel ones

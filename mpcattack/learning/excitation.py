@@ -7,15 +7,24 @@ through the stages of Algorithm 1:
 1. *approach* (lines 1-4): from a remote posture straight ahead (``remote_distance``), close in
    by ``approach_step`` per sensor period until the victim's heading changes significantly
    (3-sigma test, two samples in a row) -> D^;
-2. *sweep_high* / *sweep_low* (lines 5-9): at 0.9 D^, sweep the bearing from +90 / -90 deg
+2. *behind* (beyond the paper; holonomic victims): the attacker comes straight in from
+   behind the victim's side (bearing ``BEHIND``, 160 deg) as in the approach, down to 1.5 eta.
+   A victim that reacts senses the full circle of radius D (the paper: "a circular region
+   mostly"; a robot that can move in any direction watches every direction): alpha^ =
+   [-180, 180] deg and the sweeps are skipped. A unicycle victim, which the paper models
+   with a sector because it "does not consider obstacles behind" when it moves forward,
+   goes straight to the sweeps. The probe comes in rather than sweeping at a fixed distance
+   because a potential field pushes hardly at all near D, and it comes from the side of
+   straight behind because a push along the motion shows no turn;
+3. *sweep_high* / *sweep_low* (lines 5-9): at 0.9 D^, sweep the bearing from +100 / -100 deg
    towards the heading by ``sweep_step`` until the victim reacts -> alpha^;
-3. between stages the attacker *retreats* out of the sector and records the victim's straight,
+4. between stages the attacker *retreats* out of the sector and records the victim's straight,
    goal-bound segments (the tracks T_r that give p^_g, line 10);
-4. *collect* (lines 12-15): ``n_samples`` placements at random distance and bearing inside the
+5. *collect* (lines 12-15): ``n_samples`` placements at random distance and bearing inside the
    inferred sector; at each the attacker holds still for one sensor period, so the victim's
    reaction over it is the sample's Q_out.
-5. *dwell probes* (beyond the paper, ``learning.excitation = "dwell"``; the default
-   ``"algorithm1"`` is the paper's stage 4 alone): a share ``DWELL_SHARE`` of the placements
+6. *dwell probes* (beyond the paper, ``learning.excitation = "dwell"``; the default
+   ``"algorithm1"`` is the paper's stage 5 alone): a share ``DWELL_SHARE`` of the placements
    park the attacker for 1-5 s (``DWELL_S``), and every ``DWELL_EVERY``-th sensor period of the
    park while the attacker is in the inferred sector is one more sample of J (J still holds
    ``n_samples``: the dwell samples take the place of placements). One-period
@@ -46,6 +55,7 @@ BURST = 8  # placements between two retreats while collecting
 PLACEMENT_SHARE = 0.85  # placements use this share of the inferred half-angles
 PLACEMENT_PATIENCE = 20  # sensor samples to reach a placement before drawing another
 SWEEP_START = np.radians(100.0)  # sweeps start just outside any sector of half-angle <= 90 deg
+BEHIND = np.radians(160.0)  # bearing of the full-circle probe
 DWELL_SHARE = 0.25  # share of the placements that are dwell probes (excitation "dwell")
 DWELL_S = (1.0, 5.0)  # s, range of a dwell probe's length
 DWELL_EVERY = 4  # a sample every this many sensor periods of a dwell
@@ -57,7 +67,7 @@ class Probe:
     """One approach or sweep: ``reference`` rows hold the steady samples before it, the probe
     runs from row ``first``; ``onset`` is the row of the detected reaction."""
 
-    kind: str  # "approach", "sweep_high", "sweep_low"
+    kind: str  # "approach", "behind", "sweep_high", "sweep_low"
     reference: int  # first row of the N_REF steady reference samples
     first: int
     onset: float | None = None  # row (fractional) where the reaction starts
@@ -107,7 +117,9 @@ class ExcitationPlanner:
         self.z: list[NDArray] = []  # every measurement, by row
         self.p_a: list[NDArray] = []  # attacker position at each row
         self.trial_start, self.trial, self.done = 0, 0, False
-        self.stages = ["approach", "sweep_high", "sweep_low", "collect"]
+        self.stages = ["approach", "behind", "sweep_high", "sweep_low", "collect"]
+        if self.kinematics != "holonomic":
+            self.stages.remove("behind")
         self.D_hat: float | None = None
         self.alpha_hat: list[float | None] = [None, None]  # low, high (rad)
         self.view = None  # (position, heading, speed, heading std) at the last sample
@@ -176,6 +188,8 @@ class ExcitationPlanner:
         stage = self.stages[0]
         if stage == "approach":
             self._enter("remote")
+        elif stage == "behind":
+            self._enter("place", bearing=BEHIND, distance=1.1 * self.D_hat)
         elif stage in ("sweep_high", "sweep_low"):
             sign = 1.0 if stage == "sweep_high" else -1.0
             self._enter("place", bearing=sign * SWEEP_START, distance=0.9 * self.D_hat)
@@ -206,14 +220,21 @@ class ExcitationPlanner:
                 probe.onset, probe.value = self._date_onset(probe, onset.heading)
                 if probe.kind == "approach":
                     self.D_hat = probe.value
+                elif probe.kind == "behind":  # senses the full circle: no sweeps
+                    self.alpha_hat = [-np.pi, np.pi]
+                    self.stages = [s for s in self.stages if not s.startswith("sweep")]
                 else:
                     self.alpha_hat[1 if probe.kind == "sweep_high" else 0] = probe.value
                 self.stages.pop(0)
                 self._enter("retreat", wait=TRACK_LENGTH)
                 return
-        if probe.kind == "approach":
+        if probe.kind in ("approach", "behind"):
             s["distance"] -= self.sc.learning.approach_step
             give_up = s["distance"] < 1.5 * self.eta
+            if give_up and probe.kind == "behind":  # not sensed behind: find the boundaries
+                self.stages.pop(0)
+                self._enter("retreat", wait=TRACK_LENGTH)
+                return
         else:
             sign = 1.0 if probe.kind == "sweep_high" else -1.0
             s["bearing"] -= sign * self.sc.learning.sweep_step
@@ -230,7 +251,7 @@ class ExcitationPlanner:
         rel = (1 - frac) * (self.p_a[probe.reference + i] - z[i]) + frac * (
             self.p_a[probe.reference + i + 1] - z[i + 1]
         )
-        if probe.kind == "approach":
+        if probe.kind in ("approach", "behind"):
             return probe.reference + t0, float(np.hypot(*rel))
         return probe.reference + t0, float(wrap_angle(np.arctan2(rel[1], rel[0]) - heading))
 

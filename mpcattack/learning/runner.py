@@ -18,7 +18,7 @@ from mpcattack.learning.features import displacement
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import learning_metrics
 from mpcattack.provenance import provenance
-from mpcattack.scenarios.model import Scenario
+from mpcattack.scenarios.model import Scenario, is_full_circle, sensing
 from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
@@ -92,6 +92,7 @@ def learn(
     ``n_jobs``: processes for the cross-validated model selections (the same fits, sooner).
     """
     start = time.perf_counter()
+    scenario = sensing(scenario, victim.kinematics)
     if sigma is not None:
         if not np.isfinite(sigma) or sigma < 0:
             raise InputError(f"--sigma: must be a finite number >= 0 (got {sigma})")
@@ -149,6 +150,8 @@ def learn(
         "alpha_true": [float(np.degrees(a)) for a in v.detection_angle],
         "alpha_error": float(np.degrees(max(abs(lo - v.detection_angle[0]),
                                             abs(hi - v.detection_angle[1])))),
+        "detection_area_hat": ("full circle (no angle boundary found)"
+                               if is_full_circle(data.detection_angle) else "sector"),
         "goal_hat": [float(x) for x in data.goal],
         "goal_error": float(np.hypot(*(data.goal - np.asarray(v.goal)))),
         "n_tracks": data.n_tracks,

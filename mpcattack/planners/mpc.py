@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.codegen import compiled, compiled_nlpsol
+from mpcattack.geometry import ray_sector
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SamplingShortest
@@ -195,7 +196,10 @@ class RecedingHorizon(SamplingShortest):
         ``SECTOR_MARGIN D^`` (and eta) of it and on the inner side of both boundary rays, taken
         at ``SECTOR_MARGIN`` of the half-angles (a linear condition given the heading)."""
         out = self.distance_band(st, SECTOR_MARGIN * self.radius)
-        lo, hi = (SECTOR_MARGIN * a for a in self.alpha)
+        rays = ray_sector(self.alpha, SECTOR_MARGIN)
+        if rays is None:  # a full circle: the distance band alone
+            return out
+        lo, hi = rays
         rel, th = (st.position - st.victim[:2]) / self.radius, st.victim[2]
         ray_hi = ca.vertcat(ca.cos(th + hi), ca.sin(th + hi))
         ray_lo = ca.vertcat(ca.cos(th + lo), ca.sin(th + lo))

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from mpcattack.codegen import compiled
 from mpcattack.geometry import wrap_angle
 from mpcattack.learning.model import AvoidanceModel
-from mpcattack.scenarios.model import Scenario
+from mpcattack.scenarios.model import Scenario, sensing
 from mpcattack.surrogate import Surrogate, to_casadi
 from mpcattack.victims.base import Victim, VictimState
 from mpcattack.world.perception import perceived
@@ -203,8 +203,8 @@ class VictimOracle(BatchPredictor):
     from the present alone: a victim's ``obstacle_memory`` is not replayed."""
 
     def __init__(self, scenario: Scenario, victim: Victim) -> None:
-        self.sc, self.victim = scenario, victim
-        victim.reset(scenario.victim, scenario.timing.control_period)
+        self.sc, self.victim = sensing(scenario, victim.kinematics), victim
+        victim.reset(self.sc.victim, self.sc.timing.control_period)
         self.statics = static_obstacles(scenario)
 
     def step_many(

@@ -24,6 +24,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import NDArray
 
+from mpcattack.geometry import ray_sector
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc import SECTOR_MARGIN
 from mpcattack.planners.prediction import Predictor
@@ -98,10 +99,14 @@ class SCPP1(SamplingShortest):
         s = np.array(s)
         rel = plan.T - s[:-1, :2]
         self.normal.value = (rel / np.maximum(np.hypot(*rel.T), 1e-9)[:, None]).T
-        lo, hi = (SECTOR_MARGIN * a for a in self.alpha)
+        rays = ray_sector(self.alpha, SECTOR_MARGIN)
         th = s[:-1, 2]
-        self.ray_hi.value = np.vstack([np.cos(th + hi), np.sin(th + hi)])
-        self.ray_lo.value = np.vstack([np.cos(th + lo), np.sin(th + lo)])
+        if rays is None:  # a full circle: zero rays make both half-plane rows vacuous
+            self.ray_hi.value = self.ray_lo.value = np.zeros((2, len(th)))
+        else:
+            lo, hi = rays
+            self.ray_hi.value = np.vstack([np.cos(th + hi), np.sin(th + hi)])
+            self.ray_lo.value = np.vstack([np.cos(th + lo), np.sin(th + lo)])
         for j, normals in enumerate(self.obstacle_normals):
             for (ox, oy, _), n in zip(self.statics, normals, strict=True):
                 off = plan[:, j] - np.array([ox, oy])

@@ -8,6 +8,7 @@ from mpcattack.scenarios.loader import (
     parse_scenario,
 )
 from mpcattack.scenarios.model import (
+    FULL_CIRCLE,
     APFConfig,
     AttackConfig,
     AttackerConfig,
@@ -18,9 +19,12 @@ from mpcattack.scenarios.model import (
     SensorConfig,
     Timing,
     VictimConfig,
+    is_full_circle,
+    sensing,
 )
 
 __all__ = [
+    "FULL_CIRCLE",
     "APFConfig",
     "AttackConfig",
     "AttackerConfig",
@@ -33,7 +37,9 @@ __all__ = [
     "Timing",
     "VictimConfig",
     "apply_overrides",
+    "is_full_circle",
     "list_presets",
     "load_scenario",
     "parse_scenario",
+    "sensing",
 ]

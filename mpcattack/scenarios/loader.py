@@ -94,9 +94,9 @@ class _Table:
         value = self.raw(key, default, "a point [x, y] of finite numbers")
         return _check_point(value, self.name(key))
 
-    def angle_range_deg(self, key: str) -> tuple[float, float]:
+    def angle_range_deg(self, key: str, default=_REQUIRED) -> tuple[float, float]:
         what = "[low, high] in degrees with -180 <= low < 0 < high <= 180"
-        value = self.raw(key, _REQUIRED, what)
+        value = self.raw(key, default, what)
         low, high = _check_point(value, self.name(key))
         if not (-180.0 <= low < 0.0 < high <= 180.0):
             raise InputError(f"{self.name(key)}: must be {what} (got {list(value)})")
@@ -201,6 +201,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     w_max = t.number("max_yaw_rate", gt=0, le=100)
     radius_d = t.number("detection_radius", gt=0)
     alpha = t.angle_range_deg("detection_angle_deg")
+    holonomic_alpha = t.angle_range_deg("holonomic_detection_angle_deg",
+                                        default=(-180.0, 180.0))
     goal_tol = t.number("goal_tolerance", gt=0)
     body = t.number("radius", ge=0, lt=radius_d)
     memory = t.number("obstacle_memory", ge=0, le=3600, default=0.0)
@@ -213,7 +215,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     apf = _apf(t.table("apf", required=False), v_max)
     victim = VictimConfig(
         kind, start, heading, goal, v_max, w_max, radius_d, alpha, goal_tol, body, dwa, apf,
-        memory,
+        memory, holonomic_alpha,
     )
     t.finish()
 

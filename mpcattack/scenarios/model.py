@@ -7,7 +7,9 @@ to these names in ``docs/notation.md``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 Point = tuple[float, float]
 
@@ -63,7 +65,8 @@ class VictimConfig:
     max_speed: float  # length/s
     max_yaw_rate: float  # rad/s (unicycle)
     detection_radius: float  # D, length
-    detection_angle: tuple[float, float]  # (alpha_low, alpha_high), rad, relative to heading
+    # (alpha_low, alpha_high), rad, relative to heading: the sector of a unicycle victim
+    detection_angle: tuple[float, float]
     goal_tolerance: float  # length: arrival at the goal
     radius: float  # body radius, length
     dwa: DWAConfig
@@ -71,6 +74,9 @@ class VictimConfig:
     # s: how long an obstacle that left the sector is still avoided where it was last seen (a
     # costmap's persistence, beyond the paper); 0: only what is in A_d now (the paper)
     obstacle_memory: float = 0.0
+    # the sector of a holonomic victim, relative to its motion direction: the full circle by
+    # default (the paper: "a circular region mostly"); a motion-facing sector is a variant
+    holonomic_detection_angle: tuple[float, float] = (-np.pi, np.pi)
 
 
 @dataclass(frozen=True)
@@ -124,3 +130,21 @@ class Scenario:
     learning: LearningConfig
     obstacles: tuple[Obstacle, ...]
     overrides: tuple[str, ...] = ()  # the KEY=VALUE changes made to the file when loaded
+
+
+FULL_CIRCLE = (-np.pi, np.pi)
+
+
+def is_full_circle(angle: tuple[float, float], tolerance: float = 1e-9) -> bool:
+    """Whether a sector ``(low, high)`` (rad) is the whole circle."""
+    return angle[1] - angle[0] >= 2 * np.pi - tolerance
+
+
+def sensing(scenario: Scenario, kinematics: str) -> Scenario:
+    """``scenario`` as a victim of ``kinematics`` senses it: for a holonomic victim,
+    ``victim.detection_angle`` is its ``holonomic_detection_angle``. Everything that reads the
+    victim's sector (the world, the oracle, the metrics) reads it from the result."""
+    v = scenario.victim
+    if kinematics != "holonomic" or v.detection_angle == v.holonomic_detection_angle:
+        return scenario
+    return replace(scenario, victim=replace(v, detection_angle=v.holonomic_detection_angle))

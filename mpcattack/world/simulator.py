@@ -9,7 +9,7 @@ from mpcattack import progress
 from mpcattack.geometry import wrap_angle
 from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
 from mpcattack.provenance import provenance
-from mpcattack.scenarios.model import Point, Scenario
+from mpcattack.scenarios.model import Point, Scenario, sensing
 from mpcattack.victims.base import Victim, VictimState
 from mpcattack.world.attacker import apply_move
 from mpcattack.world.kinematics import holonomic_step, unicycle_step
@@ -44,7 +44,7 @@ class Simulator:
         knowledge: Knowledge | None = None, seed: int = 0, trap: Point | None = None,
         restart_at_goal: bool = False,
     ) -> None:
-        self.scenario, self.victim = scenario, victim
+        self.scenario, self.victim = sensing(scenario, victim.kinematics), victim
         self.planner = planner if planner is not None else IdlePlanner()
         self.knowledge = knowledge if knowledge is not None else Knowledge()
         self.seed, self.trap = seed, None if trap is None else np.asarray(trap, dtype=float)
