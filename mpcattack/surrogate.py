@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from mpcattack.geometry import ray_sector
-from mpcattack.learning.features import CHORD_FACTOR
+from mpcattack.learning.features import CHORD_FACTOR, feature_columns
 from mpcattack.learning.model import AvoidanceModel, RBFExpansion
 
 
@@ -44,7 +44,7 @@ def _expansion(e: RBFExpansion, x: ca.SX) -> ca.SX:
     return ca.dot(ca.DM(e.coef), ca.exp(-d2)) + e.bias
 
 
-def _features(pose, vel, p_a, goal):
+def _features(pose, vel, p_a, goal, kinematics):
     h = ca.vertcat(ca.cos(pose[2]), ca.sin(pose[2]))
     g = goal - pose[:2]
     g = g / ca.sqrt(ca.dot(g, g) + 1e-12)
@@ -55,9 +55,9 @@ def _features(pose, vel, p_a, goal):
     sin_brg, cos_brg = rhat[1] * h[0] - rhat[0] * h[1], ca.dot(rhat, h)
     sin_goal_brg = sin_brg * cos_dev + cos_brg * sin_dev  # sin(phi_r + theta')
     cos_goal_brg = cos_brg * cos_dev - sin_brg * sin_dev
-    x = ca.vertcat(sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg,
-                   sin_goal_brg, cos_goal_brg)
-    return x, h, g, r, dist
+    x = [sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg, sin_goal_brg,
+         cos_goal_brg]  # FEATURES, of which the model of this kinematics uses some
+    return ca.vertcat(*[x[i] for i in feature_columns(kinematics)]), h, g, r, dist
 
 
 def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
@@ -76,7 +76,7 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0) -> Surrogate:
     D, T = float(model.detection_radius), float(model.sensor_period)
     goal = ca.DM(model.goal)
     pose, vel, p_a = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("p_a", 2)
-    x, h, g, r, dist = _features(pose, vel, p_a, goal)
+    x, h, g, r, dist = _features(pose, vel, p_a, goal, model.kinematics)
     q = ca.vertcat(*[_expansion(e, x) for e in model.expansions_])
 
     k = sharpness / D

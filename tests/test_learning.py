@@ -27,6 +27,7 @@ from mpcattack.learning.features import (
     Q_OUT,
     displacement,
     feature_map,
+    feature_names,
     q_in,
     q_out,
 )
@@ -92,6 +93,19 @@ def test_feature_map_hand_values():
                                                                           math.pi]])
     np.testing.assert_allclose(a, b, atol=1e-15)
     assert feature_map(np.zeros((4, 6))).shape == (4, 10)
+
+
+def test_a_holonomic_robot_is_fitted_without_the_turn_rate():
+    """A holonomic robot's velocity state is its speed and motion direction: its features are
+    the unicycle's without ``v2``, in the same order."""
+    row = [0.5, 0.4, -0.2, 0.1, 1.5, -0.7]
+    names = feature_names("holonomic")
+    assert names == tuple(f for f in FEATURES if f != "v2") and len(names) == 9
+    assert feature_names("unicycle") == FEATURES
+    full = feature_map(row)[0]
+    np.testing.assert_array_equal(feature_map(row, "holonomic")[0], np.delete(full, 3))
+    moved = [0.5, 0.4, 0.9, 0.1, 1.5, -0.7]  # another turn rate: the same features
+    np.testing.assert_array_equal(feature_map(moved, "holonomic"), feature_map(row, "holonomic"))
 
 
 def test_q_in_hand_placed():
@@ -201,7 +215,7 @@ def wrap(a):
 
 # ---- AvoidanceModel ----------------------------------------------------------------------------
 def test_predict_equals_sklearn(model, data, test_q):
-    x = feature_map(test_q)
+    x = feature_map(test_q, model.kinematics)
     pred = model.predict(test_q)
     assert pred.shape == (300, 2)
     assert len(model.svrs_) == 2
@@ -221,14 +235,14 @@ def test_predict_equals_independent_sklearn_fit(model, data, test_q):
         ref = TransformedTargetRegressor(
             make_pipeline(StandardScaler(), SVR(kernel="rbf", tol=model.svr_tol, **hp)),
             transformer=StandardScaler(),
-        ).fit(feature_map(q), y[:, j]).predict(feature_map(test_q))
+        ).fit(feature_map(q, "holonomic"), y[:, j]).predict(feature_map(test_q, "holonomic"))
         np.testing.assert_allclose(pred[:, j], ref, rtol=0, atol=1e-8)
 
 
 def test_model_selection_is_sklearns_grid_search(model, data):
     """The selection is GridSearchCV's: the same folds, mean fold MSE, the first best."""
     q, y = data
-    x = StandardScaler().fit_transform(feature_map(q))
+    x = StandardScaler().fit_transform(feature_map(q, model.kinematics))
     folds = KFold(model.cv, shuffle=True, random_state=model.random_state)
     for j, hp in enumerate(model.hyperparameters_):
         yz = StandardScaler().fit_transform(y[:, j : j + 1]).ravel()
@@ -391,6 +405,24 @@ def test_wrong_format_version(model, tmp_path):
 
     dst = _resave(src, tmp_path / "future.npz", edit)
     with pytest.raises(InputError, match="format_version"):
+        AvoidanceModel.load(dst)
+
+
+def test_model_fitted_on_other_features_is_refused(model, tmp_path):
+    """A holonomic model file (checksum intact) whose features are not the ones this version
+    fits a holonomic victim on is refused with a clear message, not predicted with."""
+    src = model.save(tmp_path / "m.npz")
+
+    def edit(arrays):
+        meta = json.loads(str(arrays["metadata"]))
+        meta.pop("sha256")
+        meta["features"] = list(FEATURES)  # the unicycle's ten, v2 included
+        numeric = {k: v for k, v in arrays.items() if k != "metadata"}
+        meta["sha256"] = AvoidanceModel._checksum(numeric, meta)
+        arrays["metadata"] = np.array(json.dumps(meta))
+
+    dst = _resave(src, tmp_path / "old.npz", edit)
+    with pytest.raises(InputError, match="fitted on the features"):
         AvoidanceModel.load(dst)
 
 

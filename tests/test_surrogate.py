@@ -48,8 +48,14 @@ def sur(model):
 
 
 @pytest.fixture(scope="module")
-def sur_holonomic(model):
-    return to_casadi(replace(model, kinematics="holonomic"))
+def model_holonomic(model):
+    """The same data fitted as a holonomic victim's (features without the turn rate)."""
+    return replace(model, kinematics="holonomic").fit(*_synthetic(150, seed=0))
+
+
+@pytest.fixture(scope="module")
+def sur_holonomic(model_holonomic):
+    return to_casadi(model_holonomic)
 
 
 def sigmoid(z):
@@ -93,7 +99,10 @@ def step(s, pose, vel, p_a):
 
 
 # ---- Q_out equals the model --------------------------------------------------------------------
-def test_q_out_equals_model_predict(model, sur):
+@pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
+def test_q_out_equals_model_predict(model, model_holonomic, sur, sur_holonomic, kinematics):
+    model = model if kinematics == "unicycle" else model_holonomic
+    sur = _pick(kinematics, sur, sur_holonomic)
     n = 1000
     rng = np.random.default_rng(11)
     pose, vel = states(n, seed=10)
@@ -312,9 +321,10 @@ def test_inside_the_sector_follows_the_model(model, kinematics, sur, sur_holonom
 
 
 @pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
-def test_step_at_a_hand_point(model, sur, sur_holonomic, kinematics):
+def test_step_at_a_hand_point(model, model_holonomic, sur, sur_holonomic, kinematics):
     """One point by hand: victim at the origin facing +x, attacker 1 ahead."""
     s, c = _pick(kinematics, sur, sur_holonomic), CHORD[kinematics]
+    model = model if kinematics == "unicycle" else model_holonomic
     pose, vel = np.array([[0.0, 0.0, 0.0]]), np.array([[0.5, 0.0, 0.0]])
     p_a = np.array([[1.0, 0.0]])
     q = model.predict(q_in(pose[:, :2], pose[:, 2], vel[:, :2], vel[:, 2], p_a, GOAL))[0]

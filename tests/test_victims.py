@@ -13,7 +13,7 @@ from conftest import load_study
 from mpcattack.errors import InputError
 from mpcattack.geometry import in_detection_area
 from mpcattack.metrics import clearance, path_length
-from mpcattack.scenarios import PRESETS, Obstacle, load_scenario
+from mpcattack.scenarios import PRESETS, Obstacle, load_scenario, sensing
 from mpcattack.victims import VictimState, make_victim
 from mpcattack.world.simulator import Simulator
 
@@ -98,7 +98,10 @@ def test_goes_around_an_obstacle_on_the_straight_path(name, kind):
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("name", ["paper-sim", "paper-lab-shortest"])
 def test_obstacle_outside_the_sector_changes_nothing(name, kind):
+    """With a sector (the holonomic victim's motion-facing variant for the APF)."""
     free = _free(name)
+    free = replace(free, victim=replace(free.victim,
+                                        holonomic_detection_angle=free.victim.detection_angle))
     start, goal = np.array(free.victim.start), np.array(free.victim.goal)
     u = (goal - start) / np.linalg.norm(goal - start)
     D = free.victim.detection_radius
@@ -123,6 +126,23 @@ def test_obstacle_outside_the_sector_changes_nothing(name, kind):
     assert len(other.victim_pose) != len(ref.victim_pose) or not np.array_equal(
         other.victim_pose, ref.victim_pose
     )
+
+
+@pytest.mark.parametrize("name", ["paper-sim", "paper-lab-shortest"])
+def test_a_holonomic_victim_senses_behind_it_by_default(name):
+    """The APF victim's default area is the full circle: the obstacle behind its start (0.5 D)
+    that a sector never sees is inside it, and changes the run."""
+    free = _free(name)
+    start, goal = np.array(free.victim.start), np.array(free.victim.goal)
+    u = (goal - start) / np.linalg.norm(goal - start)
+    D = free.victim.detection_radius
+    obs = start - 0.5 * D * u
+    behind = replace(free, obstacles=(Obstacle(tuple(obs), 0.05 * D),))
+    ref, traj = _run(free, "apf"), _run(behind, "apf")
+    assert in_detection_area(obs, traj.victim_pose[0, :2], traj.victim_pose[0, 2], D,
+                             sensing(free, "holonomic").victim.detection_angle)
+    assert len(traj.victim_pose) != len(ref.victim_pose) or not np.array_equal(
+        traj.victim_pose, ref.victim_pose)
 
 
 class _Rush:

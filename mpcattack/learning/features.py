@@ -10,6 +10,12 @@ and the heading change over it (rad), 0 when the victim drives straight on, its 
 the victim turns to. A holonomic robot's heading is its motion direction over the last period
 (eq. 10), so for it ``delta_theta`` is the angle between two consecutive displacements.
 
+A holonomic robot's velocity state is its velocity vector (the paper's ``v_x, v_y``): its speed
+``v1`` and its motion direction, which ``theta'`` and the bearings carry. The turn rate of that
+direction is not part of its state (the robot can change direction at once), and estimated
+online it is the difference of two noisy directions, far noisier than in J's smoothed record:
+its features leave ``v2`` out (``feature_names``).
+
 The next state follows from Q_out: the heading turns by ``delta_theta`` and the position moves
 ``delta_s`` along ``theta + CHORD_FACTOR * delta_theta``: 1/2 for a unicycle (the chord of a
 circular arc), 1 for a holonomic robot (whose new heading is that displacement's direction).
@@ -27,19 +33,33 @@ Q_OUT = ("delta_s", "delta_theta")
 FEATURES = ("sin_theta_dev", "cos_theta_dev", "v1", "v2", "accel", "distance",
             "sin_bearing", "cos_bearing", "sin_goal_bearing", "cos_goal_bearing")
 CHORD_FACTOR = {"unicycle": 0.5, "holonomic": 1.0}
+_LEFT_OUT = {"unicycle": (), "holonomic": ("v2",)}
 
 
-def feature_map(q_in: ArrayLike) -> NDArray[np.float64]:
-    """Q_in (n, 6) -> features (n, 10): the angles through (sin, cos), so no branch cut, plus
-    the attacker's bearing from the goal direction ``phi_r + theta'`` (which side of the line to
-    the goal the attacker is on: what an avoidance rule that keeps to its goal reacts to)."""
+def feature_columns(kinematics: str) -> list[int]:
+    """Indices into ``FEATURES`` of the features a model of ``kinematics`` is fitted on."""
+    return [i for i, name in enumerate(FEATURES) if name not in _LEFT_OUT[kinematics]]
+
+
+def feature_names(kinematics: str) -> tuple[str, ...]:
+    """The features a model of ``kinematics`` is fitted on: all of ``FEATURES`` for a
+    unicycle, all but the turn rate ``v2`` for a holonomic robot."""
+    return tuple(FEATURES[i] for i in feature_columns(kinematics))
+
+
+def feature_map(q_in: ArrayLike, kinematics: str = "unicycle") -> NDArray[np.float64]:
+    """Q_in (n, 6) -> features (n, 10) of a unicycle (n, 9 for a holonomic robot,
+    ``feature_names``): the angles through (sin, cos), so no branch cut, plus the attacker's
+    bearing from the goal direction ``phi_r + theta'`` (which side of the line to the goal the
+    attacker is on: what an avoidance rule that keeps to its goal reacts to)."""
     q = np.atleast_2d(np.asarray(q_in, dtype=float))
     if q.ndim != 2 or q.shape[1] != len(Q_IN):
         raise ValueError(f"q_in: expected shape (n, {len(Q_IN)}), got {np.shape(q_in)}")
-    return np.column_stack([
+    x = np.column_stack([
         np.sin(q[:, 0]), np.cos(q[:, 0]), q[:, 1], q[:, 2], q[:, 3], q[:, 4],
         np.sin(q[:, 5]), np.cos(q[:, 5]), np.sin(q[:, 5] + q[:, 0]), np.cos(q[:, 5] + q[:, 0]),
     ])
+    return x if kinematics == "unicycle" else x[:, feature_columns(kinematics)]
 
 
 def q_in(
