@@ -1,6 +1,8 @@
 """Can an attacker the victim sees push a holonomic victim toward a trap? A steady-state map.
 
-For a holonomic victim whose sensor sector faces its motion, hold the victim on the ideal line
+For a holonomic victim (it senses the full circle of radius D by default; ``--set
+'victim.holonomic_detection_angle_deg=[-75, 75]'`` gives the motion-facing sector variant), hold
+the victim on the ideal line
 from the entry point p_e to the trap (``--along``: fractions of the way, 0 is p_e), or on a
 line beside it (``--offset``: lateral shifts, > 0 to the right of p_e -> p_t), with its sensor
 aimed along the line, place the attacker anywhere it would perceive (distance ``eta..D``,
@@ -13,6 +15,8 @@ trap, and any progress has to come from the sensor's lag behind a turning motion
 oracle map, labelled).
 
     python studies/apf_reachability.py --scenario paper-sim --victim apf
+    python studies/apf_reachability.py --scenario paper-sim \
+        --set 'victim.holonomic_detection_angle_deg=[-75, 75]'
     python studies/apf_reachability.py --scenario paper-lab-shortest --along 0 0.2 0.4 0.6 0.8
     python studies/apf_reachability.py --scenario paper-lab-shortest --along 0 0.2 0.4 \
         --offset -300 -150 0 150 300
@@ -26,7 +30,7 @@ import itertools
 import numpy as np
 
 from mpcattack.geometry import entry_point, wrap_angle
-from mpcattack.scenarios import load_scenario
+from mpcattack.scenarios import load_scenario, sensing
 from mpcattack.victims import make_victim
 from mpcattack.victims.base import VictimState
 from mpcattack.world.perception import perceived
@@ -89,6 +93,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-sim")
     ap.add_argument("--victim", default="apf")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="change a scenario field, e.g. "
+                         "'victim.holonomic_detection_angle_deg=[-75, 75]'")
     ap.add_argument("--along", type=float, nargs="+", default=[0.0], metavar="F",
                     help="where the victim is held: fractions of the way from p_e to the trap "
                          "(0 <= F < 1; default 0, p_e)")
@@ -99,11 +106,11 @@ def main() -> None:
     bad = [f for f in args.along if not 0.0 <= f < 1.0]
     if bad:
         raise SystemExit(f"--along: fractions must be in [0, 1) (got {bad[0]})")
-    sc = load_scenario(args.scenario)
     victim = make_victim(args.victim)
     if victim.kinematics != "holonomic":
         raise SystemExit(f"--victim: must be holonomic (got {args.victim}, "
                          f"{victim.kinematics})")
+    sc = sensing(load_scenario(args.scenario, args.set), victim.kinematics)
     unit = sc.length_unit
     print(f"{sc.name}, {args.victim} victim (true model, oracle map)\n")
     print(f"| trap | offset ({unit}) | along | victim at | body clear of obstacles "

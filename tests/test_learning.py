@@ -95,16 +95,16 @@ def test_feature_map_hand_values():
     assert feature_map(np.zeros((4, 6))).shape == (4, 10)
 
 
-def test_a_holonomic_robot_is_fitted_without_the_turn_rate():
+def test_a_holonomic_robot_is_fitted_without_the_turn_rate_and_acceleration():
     """A holonomic robot's velocity state is its speed and motion direction: its features are
-    the unicycle's without ``v2``, in the same order."""
+    the unicycle's without ``v2`` and ``accel``, in the same order."""
     row = [0.5, 0.4, -0.2, 0.1, 1.5, -0.7]
     names = feature_names("holonomic")
-    assert names == tuple(f for f in FEATURES if f != "v2") and len(names) == 9
+    assert names == tuple(f for f in FEATURES if f not in ("v2", "accel")) and len(names) == 8
     assert feature_names("unicycle") == FEATURES
     full = feature_map(row)[0]
-    np.testing.assert_array_equal(feature_map(row, "holonomic")[0], np.delete(full, 3))
-    moved = [0.5, 0.4, 0.9, 0.1, 1.5, -0.7]  # another turn rate: the same features
+    np.testing.assert_array_equal(feature_map(row, "holonomic")[0], np.delete(full, [3, 4]))
+    moved = [0.5, 0.4, 0.9, -2.0, 1.5, -0.7]  # another turn rate and acceleration: the same
     np.testing.assert_array_equal(feature_map(moved, "holonomic"), feature_map(row, "holonomic"))
 
 

@@ -12,9 +12,11 @@ the victim turns to. A holonomic robot's heading is its motion direction over th
 
 A holonomic robot's velocity state is its velocity vector (the paper's ``v_x, v_y``): its speed
 ``v1`` and its motion direction, which ``theta'`` and the bearings carry. The turn rate of that
-direction is not part of its state (the robot can change direction at once), and estimated
-online it is the difference of two noisy directions, far noisier than in J's smoothed record:
-its features leave ``v2`` out (``feature_names``).
+direction and the change of its speed are not part of its state (it can change its velocity at
+once, up to an acceleration limit), and estimated online each is the difference of two noisy
+filtered velocities, far noisier than in J's smoothed record (the APF victim in paper-sim: a
+median |accel| of 0.09 m/s^2 in J, 0.55 m/s^2 online): its features leave ``v2`` and
+``accel`` out (``feature_names``).
 
 The next state follows from Q_out: the heading turns by ``delta_theta`` and the position moves
 ``delta_s`` along ``theta + CHORD_FACTOR * delta_theta``: 1/2 for a unicycle (the chord of a
@@ -33,7 +35,7 @@ Q_OUT = ("delta_s", "delta_theta")
 FEATURES = ("sin_theta_dev", "cos_theta_dev", "v1", "v2", "accel", "distance",
             "sin_bearing", "cos_bearing", "sin_goal_bearing", "cos_goal_bearing")
 CHORD_FACTOR = {"unicycle": 0.5, "holonomic": 1.0}
-_LEFT_OUT = {"unicycle": (), "holonomic": ("v2",)}
+_LEFT_OUT = {"unicycle": (), "holonomic": ("v2", "accel")}
 
 
 def feature_columns(kinematics: str) -> list[int]:
@@ -43,12 +45,12 @@ def feature_columns(kinematics: str) -> list[int]:
 
 def feature_names(kinematics: str) -> tuple[str, ...]:
     """The features a model of ``kinematics`` is fitted on: all of ``FEATURES`` for a
-    unicycle, all but the turn rate ``v2`` for a holonomic robot."""
+    unicycle, all but the turn rate ``v2`` and ``accel`` for a holonomic robot."""
     return tuple(FEATURES[i] for i in feature_columns(kinematics))
 
 
 def feature_map(q_in: ArrayLike, kinematics: str = "unicycle") -> NDArray[np.float64]:
-    """Q_in (n, 6) -> features (n, 10) of a unicycle (n, 9 for a holonomic robot,
+    """Q_in (n, 6) -> features (n, 10) of a unicycle (n, 8 for a holonomic robot,
     ``feature_names``): the angles through (sin, cos), so no branch cut, plus the attacker's
     bearing from the goal direction ``phi_r + theta'`` (which side of the line to the goal the
     attacker is on: what an avoidance rule that keeps to its goal reacts to)."""
