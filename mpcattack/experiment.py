@@ -113,7 +113,6 @@ def run_attack(
 ) -> AttackResult:
     """The closed loop of ``planner`` against ``victim``; metrics as ``attack_metrics``."""
     trap = np.asarray(trap, dtype=float)
-    scenario = sensing(scenario, victim.kinematics)
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
     traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(
         max_steps, desc=f"attack ({agent.name}, control periods)")

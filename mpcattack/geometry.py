@@ -72,14 +72,22 @@ def in_detection_area(
     return bool(inside) if np.ndim(inside) == 0 else inside
 
 
+FULL_CIRCLE = (-np.pi, np.pi)  # a detection area with no angular bound (rad)
+
+
+def is_full_circle(angle: tuple[float, float], tolerance: float = 1e-9) -> bool:
+    """Whether a sector ``(low, high)`` (rad) is the whole circle."""
+    return angle[1] - angle[0] >= 2 * np.pi - tolerance
+
+
 def ray_sector(alpha: tuple[float, float], share: float = 1.0) -> tuple[float, float] | None:
     """The bearings (rad) of the two boundary rays that describe ``share`` of the sector
     ``alpha`` as the intersection of two half-planes (what a smooth gate or a linear constraint
     can state), or None for a full circle (no angular bound at all). A sector wider than 180
     deg, which two half-planes cannot describe, is taken as the half-plane centred on it."""
-    lo, hi = float(alpha[0]), float(alpha[1])
-    if hi - lo >= 2 * np.pi - 1e-9:
+    if is_full_circle(alpha):
         return None
+    lo, hi = float(alpha[0]), float(alpha[1])
     if hi - lo > np.pi:
         mid = 0.5 * (lo + hi)
         lo, hi = mid - np.pi / 2, mid + np.pi / 2

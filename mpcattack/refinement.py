@@ -37,7 +37,7 @@ from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.learning.dataset import episode_samples
 from mpcattack.learning.model import AvoidanceModel
-from mpcattack.scenarios.model import Scenario, sensing
+from mpcattack.scenarios.model import Scenario
 from mpcattack.victims.base import Victim
 
 EPISODE_BUDGET = 100  # samples one episode may add to the refit set
@@ -132,7 +132,6 @@ def refine(
                          f"J (got {sample_budget})")
     if model.detection_radius is None or model.detection_angle is None or model.goal is None:
         raise InputError("model: lacks D^, alpha^ or the goal (was it made by mpcattack learn?)")
-    scenario = sensing(scenario, victim.kinematics)
     base_in, base_out = np.asarray(q_in, dtype=float), np.asarray(q_out, dtype=float)
     options = dict(planner_options or {})
     data = hashlib.sha256(base_in.tobytes() + base_out.tobytes()).hexdigest()

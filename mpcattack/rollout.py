@@ -131,7 +131,6 @@ def rollout_errors(models: list, scenario: Scenario, victim: Victim, n: int = 60
     """The rollout error of each learned model (an ``AvoidanceModel``, predicting through the
     surrogate the planners use) against ``victim``, ``n`` episodes of each kind, the same
     episodes and true rollouts for all."""
-    scenario = sensing(scenario, victim.kinematics)
     truth = VictimOracle(scenario, victim)
     period = scenario.timing.sensor_period
     out = [{"episodes": n, "seed": seed, "unit": scenario.length_unit} for _ in models]

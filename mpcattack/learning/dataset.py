@@ -16,10 +16,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from estimation import estimate_goal, finite_difference
 from mpcattack.errors import LearningFailed
-from mpcattack.geometry import wrap_angle
+from mpcattack.geometry import FULL_CIRCLE, wrap_angle
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import q_in, q_out
-from mpcattack.scenarios.model import FULL_CIRCLE, Scenario
+from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import make_tracker, track_view
 from mpcattack.world.trajectory import Trajectory
 

@@ -225,15 +225,13 @@ class ExcitationPlanner:
                     self.stages = [s for s in self.stages if not s.startswith("sweep")]
                 else:
                     self.alpha_hat[1 if probe.kind == "sweep_high" else 0] = probe.value
-                self.stages.pop(0)
-                self._enter("retreat", wait=TRACK_LENGTH)
+                self._stage_done()
                 return
         if probe.kind in ("approach", "behind"):
             s["distance"] -= self.sc.learning.approach_step
             give_up = s["distance"] < 1.5 * self.eta
             if give_up and probe.kind == "behind":  # not sensed behind: find the boundaries
-                self.stages.pop(0)
-                self._enter("retreat", wait=TRACK_LENGTH)
+                self._stage_done()
                 return
         else:
             sign = 1.0 if probe.kind == "sweep_high" else -1.0
@@ -242,6 +240,11 @@ class ExcitationPlanner:
         if give_up:  # no reaction: start the stage over
             self.log.probes.pop()
             self._enter("retreat", wait=2 * N_REF)
+
+    def _stage_done(self) -> None:
+        """On to the next stage, by way of a retreat (which records a goal-bound track)."""
+        self.stages.pop(0)
+        self._enter("retreat", wait=TRACK_LENGTH)
 
     def _date_onset(self, probe: Probe, heading: float) -> tuple[float, float]:
         """Onset row (fractional, change-point fit) and the distance or bearing there."""

@@ -252,7 +252,7 @@ class AvoidanceModel:
         stored = meta.pop("sha256", None)
         if stored != cls._checksum(arrays, meta):
             raise InputError(f"model: {path} fails its checksum (altered or corrupt)")
-        expected = list(feature_names(meta.get("kinematics", "unicycle")))
+        expected = list(feature_names(meta["kinematics"]))
         if meta.get("features") != expected:
             raise InputError(
                 f"model: {path} was fitted on the features {meta.get('features')}; this "

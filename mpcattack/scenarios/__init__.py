@@ -1,5 +1,6 @@
 """Scenario files (TOML) loaded into frozen, validated dataclasses; presets ship in the package."""
 
+from mpcattack.geometry import FULL_CIRCLE, is_full_circle
 from mpcattack.scenarios.loader import (
     PRESETS,
     apply_overrides,
@@ -8,7 +9,6 @@ from mpcattack.scenarios.loader import (
     parse_scenario,
 )
 from mpcattack.scenarios.model import (
-    FULL_CIRCLE,
     APFConfig,
     AttackConfig,
     AttackerConfig,
@@ -19,7 +19,6 @@ from mpcattack.scenarios.model import (
     SensorConfig,
     Timing,
     VictimConfig,
-    is_full_circle,
     sensing,
 )
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-import numpy as np
+from mpcattack.geometry import FULL_CIRCLE
 
 Point = tuple[float, float]
 
@@ -76,7 +76,7 @@ class VictimConfig:
     obstacle_memory: float = 0.0
     # the sector of a holonomic victim, relative to its motion direction: the full circle by
     # default (the paper: "a circular region mostly"); a motion-facing sector is a variant
-    holonomic_detection_angle: tuple[float, float] = (-np.pi, np.pi)
+    holonomic_detection_angle: tuple[float, float] = FULL_CIRCLE
 
 
 @dataclass(frozen=True)
@@ -130,14 +130,6 @@ class Scenario:
     learning: LearningConfig
     obstacles: tuple[Obstacle, ...]
     overrides: tuple[str, ...] = ()  # the KEY=VALUE changes made to the file when loaded
-
-
-FULL_CIRCLE = (-np.pi, np.pi)
-
-
-def is_full_circle(angle: tuple[float, float], tolerance: float = 1e-9) -> bool:
-    """Whether a sector ``(low, high)`` (rad) is the whole circle."""
-    return angle[1] - angle[0] >= 2 * np.pi - tolerance
 
 
 def sensing(scenario: Scenario, kinematics: str) -> Scenario:
