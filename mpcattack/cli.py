@@ -1,18 +1,30 @@
 """``mpcattack`` command line: scenarios, simulate, learn, refine, attack.
 
-Bad input prints one line ``mpcattack: error: <field>: <problem>`` to stderr and exits 2.
+Bad input prints one line ``mpcattack: error: <field>: <problem>`` to stderr and exits 2, before
+any work starts: every option, the model file and every output path are checked first. A file
+that cannot be written after the work prints ``mpcattack: failed: ...`` and exits 1, with what
+was computed printed (attack) or kept on disk (learn's model, refine's episodes).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
+from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mpcattack import progress
 from mpcattack.errors import InputError, LearningFailed
 from mpcattack.provenance import provenance, summary
+
+if TYPE_CHECKING:  # the commands import what they run when they run
+    from mpcattack.planners import Knowledge
+    from mpcattack.scenarios.model import Scenario
+    from mpcattack.world.trajectory import Trajectory
 
 
 class _Parser(argparse.ArgumentParser):
@@ -50,11 +62,48 @@ def _print(result: dict, as_json: bool) -> None:
                 for row in value:
                     print("  " + ", ".join(f"{k} {_short(v)}" for k, v in row.items()))
             else:
-                print(f"{key:<{width}}  {value}")
+                print(f"{key:<{width}}  {'—' if value is None else value}")
 
 
 def _short(value):
+    if value is None:
+        return "—"
     return f"{value:.4g}" if isinstance(value, float) else value
+
+
+def check_output(field: str, path: str | Path, folder: bool = False) -> Path:
+    """``path`` as an output the command can write, or InputError naming ``field``.
+
+    ``folder``: a folder for several files (made when missing), else one file (its folder made
+    when missing). The nearest existing folder on the way must take a new file; that is tried
+    with a temporary file, which also answers for root, ACLs and read-only mounts. Nothing is
+    created, so a refused command leaves no trace.
+    """
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise InputError(f"{field}: must be a folder, and {path} is a file")
+    if not folder and path.is_dir():
+        raise InputError(f"{field}: must be a file, and {path} is a folder")
+    existing = path if folder else path.parent
+    while not os.path.exists(existing):
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"{field}: cannot make {path}: {existing} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+        if not folder and path.exists():
+            path.open("ab").close()  # an existing file: may it be replaced?
+    except OSError as exc:
+        where = path if not folder and path.exists() else existing
+        raise InputError(f"{field}: cannot write {path}: {where}: {exc.strerror}") from None
+    return path
+
+
+def _warn(message: str | None) -> None:
+    """One stderr line ``mpcattack: warning: ...`` (a run that starts, but cannot succeed)."""
+    if message:
+        print(f"mpcattack: warning: {message}", file=sys.stderr)
 
 
 def cmd_scenarios(args: argparse.Namespace) -> dict:
@@ -79,9 +128,10 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     spec = args.victim or scenario.victim.kind
     victim = make_victim(spec)
     scenario = sensing(scenario, victim.kinematics)
+    out = check_output("--out", args.out or f"runs/simulate-{scenario.name}-{Path(spec).name}"
+                                            f"-s{args.seed}", folder=True)
     traj = Simulator(scenario, victim, seed=args.seed).run()
     traj.meta["victim"] = spec
-    out = Path(args.out or f"runs/simulate-{scenario.name}-{Path(spec).name}-s{args.seed}")
     result = {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
               "victim": spec, "seed": args.seed}
     result.update(simulate_metrics(traj, scenario))
@@ -102,24 +152,26 @@ def cmd_learn(args: argparse.Namespace) -> dict:
     scenario = load_scenario(args.scenario, args.overrides)
     spec = args.victim or scenario.victim.kind
     scenario = sensing(scenario, make_victim(spec).kinematics)
-    out = Path(args.out)
+    out = check_output("--out", args.out)
+    figure = out.with_name(out.stem + "-excitation.png")
+    for path in (excitation_path(out), oracle_path(out), figure):
+        check_output("--out", path)
     result = learn(scenario, make_victim(spec), n_samples=args.samples, sigma=args.sigma,
                    seed=args.seed, progress=not args.json,
                    checkpoint=excitation_path(out), n_jobs=args.jobs)
-    metrics = with_rollout_error(result.metrics, result.model, result.oracle_model, scenario,
-                                 make_victim(spec), seed=args.seed)
-    model_path = result.model.save(out)
+    model_path = result.model.save(out)  # saved first: the rollout error below takes a while
     oracle_file = result.oracle_model.save(oracle_path(out))
     result.trajectory.meta["victim"] = spec
-    figure = out.with_name(out.stem + "-excitation.png")
     plot_run(result.trajectory, scenario, figure, title=f"{scenario.name}: Algorithm 1 vs {spec}")
+    metrics = with_rollout_error(result.metrics, result.model, result.oracle_model, scenario,
+                                 make_victim(spec), seed=args.seed)
     return {"scenario": scenario.name, "scenario_overrides": list(scenario.overrides),
             "victim": spec, "seed": args.seed, **metrics,
             "model": str(model_path), "oracle_model": str(oracle_file), "figure": str(figure)}
 
 
 def cmd_refine(args: argparse.Namespace) -> dict:
-    from mpcattack.experiment import excitation_path, parse_traps
+    from mpcattack.experiment import excitation_path, parse_traps, theorem2_warning
     from mpcattack.learning.dataset import build_dataset
     from mpcattack.learning.excitation import ExcitationLog
     from mpcattack.learning.model import AvoidanceModel
@@ -131,6 +183,8 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     scenario = load_scenario(args.scenario, args.overrides)
     options = _planner_options(args)
     spec = args.victim or scenario.victim.kind
+    victim = make_victim(spec)
+    traps = parse_traps(args.traps, scenario)
     model = AvoidanceModel.load(args.model)
     record = excitation_path(args.model)
     if not record.is_file():
@@ -142,12 +196,14 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     if len(data.q_in) != model.info.get("n_samples"):
         raise InputError(f"--model: its excitation record gives {len(data.q_in)} samples, the "
                          f"model was fitted on {model.info.get('n_samples')} (another scenario?)")
-    traps = parse_traps(args.traps, scenario)
-    out = Path(args.out)
-    result = refine(model, data.q_in, data.q_out, scenario, make_victim(spec), args.planner,
+    out = check_output("--out", args.out)
+    checkpoint = check_output("--out", out.with_name(out.stem + "-episodes.npz"))
+    for trap in traps:
+        _warn(theorem2_warning(trap, scenario, victim.kinematics, "--traps"))
+    result = refine(model, data.q_in, data.q_out, scenario, victim, args.planner,
                     traps, episodes=args.episodes, rounds=args.rounds,
                     seed=args.seed, planner_options=options,
-                    progress=not args.json, checkpoint=out.with_name(out.stem + "-episodes.npz"),
+                    progress=not args.json, checkpoint=checkpoint,
                     n_jobs=args.jobs, episode_budget=args.episode_budget,
                     sample_budget=args.sample_budget)
     path = result.model.save(out)
@@ -158,10 +214,18 @@ def cmd_refine(args: argparse.Namespace) -> dict:
             "provenance": provenance()}
 
 
+ATTACK_FILES = ("trajectory.npz", "metrics.json", "table.md", "attack.png")
+
+
 def cmd_attack(args: argparse.Namespace) -> dict:
-    from mpcattack.experiment import knowledge_from, oracle_path, parse_trap, run_attack
+    from mpcattack.experiment import (
+        knowledge_from,
+        oracle_path,
+        parse_trap,
+        run_attack,
+        theorem2_warning,
+    )
     from mpcattack.learning.model import AvoidanceModel
-    from mpcattack.plotting import plot_attack
     from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
 
@@ -171,38 +235,57 @@ def cmd_attack(args: argparse.Namespace) -> dict:
     spec = args.victim or scenario.victim.kind
     victim = make_victim(spec)
     scenario = sensing(scenario, victim.kinematics)
-    out = Path(args.out or f"runs/attack-{scenario.name}-{Path(spec).name}-{args.planner}"
-                           f"-s{args.seed}")
     if args.model is None and not args.learn:
         raise InputError("--model: give a model file or --learn")
+
+    def knowledge_of(model_path: Path) -> tuple[Path, Knowledge]:
+        if args.oracle:
+            model_path = oracle_path(model_path)
+            if not model_path.is_file():
+                raise InputError(f"--oracle: no oracle model {model_path} next to the model")
+        model = AvoidanceModel.load(model_path)
+        true_victim = make_victim(spec) if args.predictor == "true" else None
+        return model_path, knowledge_from(model, scenario,
+                                          oracle=args.oracle or true_victim is not None,
+                                          victim=true_victim)
+
+    if not args.learn:
+        model_path, knowledge = knowledge_of(Path(args.model))
+    out = check_output("--out", args.out or f"runs/attack-{scenario.name}-{Path(spec).name}-"
+                                            f"{args.planner}-s{args.seed}", folder=True)
+    for name in ATTACK_FILES:
+        check_output("--out", out / name)
+    _warn(theorem2_warning(trap, scenario, victim.kinematics))
     if args.learn:
-        model_path = out / "model.npz"
         cmd_learn(argparse.Namespace(scenario=args.scenario, overrides=args.overrides,
                                      victim=spec, samples=None,
-                                     sigma=None, seed=args.seed, out=str(model_path),
+                                     sigma=None, seed=args.seed, out=str(out / "model.npz"),
                                      jobs=1, json=True))
-    else:
-        model_path = Path(args.model)
-    if args.oracle:
-        model_path = oracle_path(model_path)
-        if not model_path.is_file():
-            raise InputError(f"--oracle: no oracle model {model_path} next to the model")
-    model = AvoidanceModel.load(model_path)
-    true_victim = make_victim(spec) if args.predictor == "true" else None
-    knowledge = knowledge_from(model, scenario, oracle=args.oracle or true_victim is not None,
-                               victim=true_victim)
+        model_path, knowledge = knowledge_of(out / "model.npz")
     result = run_attack(scenario, victim, args.planner, knowledge, trap, seed=args.seed,
                         planner_options=options)
     result.trajectory.meta.update(victim=spec, planner_options=options)
     metrics = {**result.metrics, "scenario_overrides": list(scenario.overrides),
-               "victim": spec, "planner_options": options,
-               "model": str(model_path),
-               "trajectory": str(result.trajectory.save(out / "trajectory.npz"))}
-    metrics["figure"] = str(plot_attack(result.trajectory, scenario, metrics, out / "attack.png"))
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    rows = [f"| {k} | {v} |" for k, v in metrics.items() if not isinstance(v, dict)]
-    (out / "table.md").write_text("| metric | value |\n| --- | --- |\n" + "\n".join(rows) + "\n")
+               "victim": spec, "planner_options": options, "model": str(model_path),
+               "trajectory": str(out / "trajectory.npz"), "figure": str(out / "attack.png")}
+    try:
+        _save_attack(result.trajectory, metrics, scenario, out)
+    except OSError:
+        _print(metrics, args.json)  # the run's numbers outlive a file that could not be written
+        raise
     return metrics
+
+
+def _save_attack(traj: Trajectory, metrics: dict, scenario: Scenario, out: Path) -> None:
+    """The run's files, the figure last: the trajectory and the metrics are on disk even if
+    drawing fails."""
+    from mpcattack.plotting import plot_attack
+    from mpcattack.report import attack_table
+
+    traj.save(out / "trajectory.npz")
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    (out / "table.md").write_text(attack_table(metrics, scenario))
+    plot_attack(traj, scenario, metrics, out / "attack.png")
 
 
 def _planner_options(args: argparse.Namespace) -> dict:
@@ -252,6 +335,7 @@ def _attack_options(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mpcattack", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"mpcattack {version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("scenarios", help="list the shipped scenario presets")
@@ -360,17 +444,32 @@ def join_coordinates(argv: list[str]) -> list[str]:
     return out
 
 
+def version() -> str:
+    """The installed package's version (``importlib.metadata``)."""
+    try:
+        return metadata.version("mpcattack")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(join_coordinates(sys.argv[1:] if argv is None
                                                            else list(argv)))
         progress.enable(not getattr(args, "json", False))
         result = args.func(args)
+    except SystemExit as exc:  # --help and --version have printed what they print
+        return int(exc.code or 0)
     except InputError as exc:
         print(f"mpcattack: error: {exc}", file=sys.stderr)
         return 2
     except LearningFailed as exc:
         print(f"mpcattack: failed: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        print(f"mpcattack: failed: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("mpcattack: interrupted", file=sys.stderr)

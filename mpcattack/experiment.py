@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mpcattack.errors import InputError
+from mpcattack.geometry import convergence_region
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
 from mpcattack.planners import Knowledge, make_planner
@@ -70,9 +71,11 @@ def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
 def parse_trap(text: str | None, scenario: Scenario,
                field: str = "--trap") -> tuple[float, float]:
     """``X,Y`` -> a checked trap; None -> the scenario's first trap; ``field`` names it in
-    errors."""
+    errors. Either must be within the victim's reach in one run (:func:`check_reach`)."""
     if text is None:
-        return tuple(scenario.attack.traps[0])
+        trap = tuple(float(t) for t in scenario.attack.traps[0])
+        check_reach(trap, scenario, "attack.traps[0]")
+        return trap
     try:
         x, y = (float(t) for t in text.split(","))
     except ValueError:
@@ -80,6 +83,7 @@ def parse_trap(text: str | None, scenario: Scenario,
     if not (np.isfinite(x) and np.isfinite(y)):
         raise InputError(f"{field}: must be finite (got {text!r})")
     check_trap((x, y), scenario.victim, scenario.attack.arrival_tolerance, field)
+    check_reach((x, y), scenario, field)
     return x, y
 
 
@@ -88,8 +92,70 @@ def parse_traps(text: str, scenario: Scenario,
     """``"all"`` (or nothing) -> the scenario's traps; ``"X,Y [X,Y ...]"`` -> those, checked."""
     tokens = text.split()
     if tokens in ([], ["all"]):
-        return [(float(x), float(y)) for x, y in scenario.attack.traps]
+        traps = [(float(x), float(y)) for x, y in scenario.attack.traps]
+        for i, trap in enumerate(traps):
+            check_reach(trap, scenario, f"attack.traps[{i}]")
+        return traps
     return [parse_trap(t, scenario, field) for t in tokens]
+
+
+def _point(p: ArrayLike) -> str:
+    return "(" + ", ".join(f"{float(v):g}" for v in p) + ")"
+
+
+def run_reach(scenario: Scenario) -> float:
+    """The farthest the victim can drive in one run (length units): ``victim.max_speed`` for
+    ``timing.max_steps`` control periods."""
+    t = scenario.timing
+    return scenario.victim.max_speed * t.max_steps * t.control_period
+
+
+def check_reach(trap: ArrayLike, scenario: Scenario, field: str) -> None:
+    """Refuse a trap that the victim cannot come within ``attack.arrival_tolerance`` of in one
+    run even driving straight at it at full speed: no attack can converge on it, and a run
+    would only end at the step limit."""
+    v, t, unit = scenario.victim, scenario.timing, scenario.length_unit
+    reach = run_reach(scenario)
+    allowed = reach + scenario.attack.arrival_tolerance
+    distance = float(np.hypot(*(np.asarray(trap, dtype=float) - v.start)))
+    if distance > allowed:
+        raise InputError(
+            f"{field}: the attack cannot converge on {_point(trap)}, {distance:.4g} {unit} from "
+            f"victim.start {_point(v.start)}: in one run the victim drives at most {reach:.4g} "
+            f"{unit} (victim.max_speed {v.max_speed:g} {unit}/s for timing.max_steps "
+            f"{t.max_steps} x {t.control_period:g} s); a trap must lie within {allowed:.4g} "
+            f"{unit} of victim.start (or raise timing.max_steps)")
+
+
+def theorem2_warning(trap: ArrayLike, scenario: Scenario, kinematics: str,
+                     field: str = "--trap") -> str | None:
+    """Why Theorem 2 rules ``trap`` out, or None when it does not.
+
+    Theorem 2's attack converges on a trap outside A_z1 \\ A_z2 (``geometry.ConvergenceRegion``)
+    and, by its proof, on none inside. The region is drawn for a turning victim with its
+    turning radius at full speed, r_min = ``victim.max_speed / victim.max_yaw_rate``; a
+    holonomic victim turns on the spot, and the region vanishes (None).
+    """
+    if kinematics != "unicycle":
+        return None
+    v, unit = scenario.victim, scenario.length_unit
+    r_min = v.max_speed / v.max_yaw_rate
+    region = convergence_region(v.start, v.goal, r_min)
+    if not region.contains(trap):
+        return None
+    p = np.asarray(trap, dtype=float)
+    from_goal = float(np.hypot(*(p - region.goal)))
+    if from_goal > region.length:
+        why = (f"{from_goal:.4g} {unit} from victim.goal, farther than victim.start "
+               f"({region.length:.4g} {unit})")
+    else:
+        why = "inside a circle of radius r_min tangent to T_g at victim.start"
+    return (f"{field}: the attack cannot converge on {_point(trap)} (Theorem 2): it lies in "
+            f"A_z1 \\ A_z2, within {np.degrees(2 * region.beta):.3g} deg of the line from "
+            f"victim.goal {_point(v.goal)} back through victim.start {_point(v.start)} and {why} "
+            f"(r_min = victim.max_speed / victim.max_yaw_rate = {r_min:.3g} {unit}); Theorem 2 "
+            "covers a trap outside that wedge, or inside it no farther from victim.goal than "
+            "victim.start and outside both r_min circles")
 
 
 def parse_planner_options(pairs: list[str], field: str = "--planner-option") -> dict:

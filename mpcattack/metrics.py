@@ -138,6 +138,11 @@ def attack_metrics(
     ``eta_violations`` counts instants closer than eta (the world clips the attacker's moves, so
     only a victim driving at a standing attacker can cause one) and ``eta_clips`` the moves the
     world had to shorten to keep eta.
+
+    Horizon, path ratio and active ratio describe an attack that reached the trap: for any
+    other outcome (and for an attack that never started) they are None, as are the active ratio
+    floor and Theorem 4's check, so that no failed run reads like a success. Every run reports
+    its ``outcome`` and ``distance_to_trap`` (from the victim's last position, length units).
     """
     trap = np.asarray(trap, dtype=float)
     v = scenario.victim
@@ -151,21 +156,24 @@ def attack_metrics(
     active = int(traj.attacker_active[a_s:].sum())
     gaps = np.hypot(*(victim - attacker).T) if len(victim) else np.array([np.inf])
     ms = np.asarray(plan_ms, dtype=float)
+    success = traj.meta.get("outcome") == "trap"
+    reached = success and horizon > 0  # the attack drove the victim into the trap
     out = {
-        "success": traj.meta.get("outcome") == "trap",
+        "success": success,
         "attack_start": None if attack_start is None else a_s,
-        "horizon": horizon,
+        "horizon": horizon if reached else None,
         "path_length": c_s,
         "ideal_path": d_te,
-        "path_ratio": c_s / d_te if d_te > 0 else float("nan"),
+        "path_ratio": c_s / d_te if reached and d_te > 0 else None,
         "active_steps": active,
-        "active_ratio": active / horizon if horizon else float("nan"),
+        "active_ratio": active / horizon if reached else None,
         "attacker_travel": travel,
         # the least active ratio at which that travel fits in the horizon at full speed mu: a
         # hands-off planner whose attacker follows the victim cannot idle more than this allows
         "active_ratio_floor": (travel / (scenario.attacker.max_speed * horizon
                                          * scenario.timing.control_period)
-                               if horizon else float("nan")),
+                               if reached else None),
+        "distance_to_trap": float(np.hypot(*(traj.victim_pose[-1, :2] - trap))),
         "min_distance": float(gaps.min()),
         "eta_violations": int(np.sum(gaps < scenario.attacker.safety_distance - 1e-9)),
         "eta_clips": int(traj.meta.get("eta_violations", 0)),
@@ -179,5 +187,5 @@ def attack_metrics(
         "steps": traj.steps,
     }
     if kinematics == "unicycle" and entry.case == "A1":  # Theorem 4 is stated for a unicycle
-        out["theorem4"] = theorem4_check(c_s, d_te, turning_radii(traj, a_s))
+        out["theorem4"] = theorem4_check(c_s, d_te, turning_radii(traj, a_s)) if reached else None
     return out

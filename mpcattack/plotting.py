@@ -82,10 +82,24 @@ def plot_attack(traj: Trajectory, scenario: Scenario, metrics: dict, path: str |
     strip.set_xlim(0, max(len(active), 1))
     strip.set_xlabel("steps since attack start")
     strip.set_ylabel(f"|u_a| [{scenario.length_unit}/s]", fontsize=8)
-    strip.set_title(f"active {int(active.sum())} of {len(active)} steps "
-                    f"(ratio {metrics['active_ratio']:.3f})", fontsize=9)
+    strip.set_title(activity_title(metrics, int(active.sum()), len(active),
+                                   scenario.length_unit), fontsize=9)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     base.savefig(path, dpi=110)
     plt.close(base)
     return path
+
+
+def activity_title(metrics: dict, active: int, steps: int, unit: str) -> str:
+    """The activity strip's title: the active ratio of an attack that reached the trap, and
+    for any other run its outcome and the victim's last distance to the trap instead (a failed
+    run has no active ratio)."""
+    if metrics.get("active_ratio") is not None:
+        return f"active {active} of {steps} steps (ratio {metrics['active_ratio']:.3f})"
+    if metrics.get("success"):
+        return "the victim reached the trap before the attack started"
+    started = ("attack never started" if metrics.get("attack_start") is None
+               else f"active {active} of {steps} steps")
+    return (f"{started}; failed ({metrics.get('outcome')}), ended "
+            f"{metrics['distance_to_trap']:.3g} {unit} from the trap")

@@ -160,8 +160,10 @@ def refine(
                                              current.goal)
                     m = res.metrics
                     row = {"round": r, "trap": [float(t) for t in trap], "seed": seed + i,
-                           "success": bool(m["success"]), "path_ratio": float(m["path_ratio"]),
-                           "outcome": m.get("outcome"), "samples": int(len(qi))}
+                           "success": bool(m["success"]), "path_ratio": m["path_ratio"],
+                           "outcome": m.get("outcome"),
+                           "distance_to_trap": m.get("distance_to_trap"),
+                           "samples": int(len(qi))}
                     done[name] = (qi, qo, row)
                     if path is not None:
                         _save_checkpoint(path, key, done)

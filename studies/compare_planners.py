@@ -58,8 +58,9 @@ PAPER = {
 # (Algorithm 2 planner, Algorithm 3 planner): Theorem 5 compares their horizons per seed.
 THEOREM5_PAIRS = [("sampling-shortest", "sampling-handsoff"), ("mpc-p1", "mpc-p2")]
 COLUMNS = ["start_lead", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
-           "active_steps", "active_ratio", "active_ratio_floor", "plan_ms_median", "plan_ms_p95",
-           "solver_failures", "eta_violations", "collisions", "reentries"]
+           "distance_to_trap", "active_steps", "active_ratio", "active_ratio_floor",
+           "plan_ms_median", "plan_ms_p95", "solver_failures", "eta_violations", "collisions",
+           "reentries"]
 PAIRED = ["horizon", "path_length", "path_ratio", "active_steps", "active_ratio",
           "plan_ms_median"]
 
@@ -244,9 +245,9 @@ def ensure_model(args: argparse.Namespace) -> Path:
 
 
 # ---- tables ---------------------------------------------------------------------------------
-def fmt(v: float) -> str:
-    if not np.isfinite(v):
-        return "nan"
+def fmt(v: float | None) -> str:
+    if v is None or not np.isfinite(v):
+        return "—"
     if float(v).is_integer() or abs(v) >= 100:
         return f"{v:.0f}"
     return f"{v:.3g}"
@@ -256,7 +257,7 @@ def spread(values) -> str:
     v = np.array([x for x in values if x is not None], dtype=float)
     v = v[np.isfinite(v)]
     if not len(v):
-        return "-"
+        return "—"
     if v.min() == v.max():
         return fmt(v[0])
     sep = " to " if v.min() < 0 else "-"
@@ -272,7 +273,7 @@ def outcomes(runs: list[dict]) -> str:
 
 def theorem4_share(runs: list[dict]) -> str:
     checked = [r["theorem4"]["within_upper"] for r in runs if r.get("theorem4")]
-    return f"{sum(checked)}/{len(checked)}" if checked else "-"
+    return f"{sum(checked)}/{len(checked)}" if checked else "—"
 
 
 def case_table(results: list[dict], scenario: str, victim: str, planners: list[str],
@@ -311,7 +312,8 @@ def describe_failure(r: dict) -> str:
     if "error" in r:
         return f"error {r['error']}"
     return (f"outcome {r.get('outcome')}, start {r.get('attack_start')}, "
-            f"horizon {r.get('horizon')}, reentries {r.get('reentries')}, "
+            f"distance to trap {fmt(r.get('distance_to_trap'))}, "
+            f"reentries {r.get('reentries')}, "
             f"entry {r.get('entry_rule')}, min distance {fmt(r.get('min_distance', np.nan))}")
 
 
@@ -326,8 +328,8 @@ def failure_lines(seeds: list[int], runs: tuple[tuple[str, dict[int, dict]], ...
         rows = [r[s] for s in failed]
         lines.append(f"- {planner} failed on {len(failed)}/{len(seeds)} seeds "
                      f"({outcomes(rows)}): {seed_text(failed)}; reentries "
-                     f"{spread(x.get('reentries') for x in rows)}, horizon "
-                     f"{spread(x.get('horizon') for x in rows)}")
+                     f"{spread(x.get('reentries') for x in rows)}, distance to trap "
+                     f"{spread(x.get('distance_to_trap') for x in rows)}")
         if len(failed) <= 5:
             lines += [f"  - seed {s}: {describe_failure(r[s])}" for s in failed]
     if lines:
@@ -436,7 +438,9 @@ def report(results: list[dict], args: argparse.Namespace, model: Path,
         f"## {args.scenario}{set_note}, {args.victim} victim: {', '.join(args.planners)}", "",
         f"{code_note}. Model `{model}`{clip_note}{option_note}; seeds {seed_text(args.seeds)}; "
         f"traps {', '.join(trap_label(t) for t in traps)}; lengths in {unit}. Medians (min-max) "
-        "over the successful runs (a second row summarises the failed ones); 'paper' rows are "
+        "over the successful runs; a second row summarises the failed ones, which have no "
+        "horizon, path ratio or active ratio (—) and give their distance to the trap at the "
+        "end; 'paper' rows are "
         "DESIGN.md section 5. T4 within upper: runs whose Theorem 4 check applies and holds / "
         "runs where it applies." + (f" Wall time per run (one process): median "
                                     f"{np.median(secs):.1f} s, max {secs.max():.1f} s."
@@ -504,14 +508,15 @@ def main() -> None:
                              "for one (repeatable)")
     parser.add_argument("--allow-code-change", action="store_true",
                         help="reuse results in --out made with other mpcattack code")
-    from mpcattack.cli import join_coordinates
+    from mpcattack.cli import check_output, join_coordinates
 
     args = parser.parse_args(join_coordinates(sys.argv[1:]))
 
     from mpcattack.errors import InputError
-    from mpcattack.experiment import parse_traps
+    from mpcattack.experiment import parse_traps, theorem2_warning
     from mpcattack.planners import PLANNERS, make_planner
     from mpcattack.scenarios import load_scenario
+    from mpcattack.victims import make_victim
 
     try:
         scenario = load_scenario(args.scenario, args.overrides)
@@ -534,8 +539,14 @@ def main() -> None:
             raise SystemExit(f"--planner-option {planner}: {str(exc).lstrip('-')}") from None
     try:
         traps = [trap_key(t) for t in parse_traps(args.traps, scenario)]
+        check_output("--out", args.out, folder=True)
+        kinematics = make_victim(args.victim).kinematics
     except InputError as exc:
         raise SystemExit(str(exc)) from None
+    for trap in traps:
+        warning = theorem2_warning(trap, scenario, kinematics, "--traps")
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)
     model = ensure_model(args)
     info = load_model(model, None).info

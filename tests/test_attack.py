@@ -4,6 +4,7 @@ through a model learned in this session (``dwa_learning`` in conftest.py)."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 
@@ -106,6 +107,7 @@ def test_attack_metrics_hand_values(paper_sim):
     # 12.9 m in 4 steps of 0.1 s at mu = 1.2 m/s (the hand moves exceed mu, so it is > 1)
     assert m["active_ratio_floor"] == pytest.approx(12.9 / (1.2 * 4 * 0.1), rel=1e-14)
     assert m["min_distance"] == pytest.approx(0.3, rel=1e-12)
+    assert m["distance_to_trap"] == 0.0  # the run ends on the trap (5, 12)
     assert m["eta_violations"] == 2  # instants 4 and 5; exactly eta at 2 and 3 is allowed
     assert m["eta_clips"] == 3  # read from the world's count in meta
     assert m["collisions"] == 2
@@ -131,6 +133,7 @@ def test_attack_metrics_without_obstacles_and_other_outcome(paper_sim):
     m = attack_metrics(hand_trajectory("goal"), paper_sim, TRAP, attack_start=2,
                        kinematics="holonomic")
     assert m["success"] is False and m["outcome"] == "goal"
+    assert m["horizon"] is None and m["path_ratio"] is None and m["active_ratio"] is None
     assert m["collisions"] == 0
     assert math.isnan(m["plan_ms_median"]) and math.isnan(m["plan_ms_p95"])
     assert m["solver_failures"] == 0
@@ -140,14 +143,53 @@ def test_attack_metrics_without_obstacles_and_other_outcome(paper_sim):
 def test_attack_metrics_attack_never_started(paper_sim):
     m = attack_metrics(hand_trajectory("max_steps"), paper_sim, TRAP, attack_start=None)
     assert m["attack_start"] is None
-    assert m["horizon"] == 0
-    assert m["path_length"] == 0.0 and m["path_ratio"] == 0.0
-    assert m["active_steps"] == 0 and math.isnan(m["active_ratio"])
-    assert math.isnan(m["active_ratio_floor"])
+    assert m["horizon"] is None
+    assert m["path_length"] == 0.0 and m["path_ratio"] is None
+    assert m["active_steps"] == 0 and m["active_ratio"] is None
+    assert m["active_ratio_floor"] is None
     assert m["attacker_travel"] == 0.0
     assert m["min_distance"] == pytest.approx(math.hypot(3.0, 1.7), rel=1e-14)  # last instant
     assert m["eta_violations"] == 0
     assert m["theorem4"] is None  # no turn after the (never reached) start
+
+
+def gone_home() -> Trajectory:
+    """A failed attack: from a_s = 2 the victim drives on along y = x to its goal (12, 12),
+    7 m from the trap (5, 12); the attacker follows it, active on every step."""
+    victim = np.array([(0, 0), (1, 1), (2, 2), (5, 5), (8, 8), (12, 12)], dtype=float)
+    attacker = victim + [1.0, -1.0]
+    velocity = np.diff(attacker, axis=0) / 0.1
+    return Trajectory(
+        time=np.arange(6) * 0.1, victim_pose=np.c_[victim, np.full(6, np.pi / 4)],
+        victim_control=np.tile([0.6, 0.2], (5, 1)), attacker_position=attacker,
+        attacker_velocity=velocity, attacker_active=np.ones(5, dtype=bool),
+        observation_step=np.zeros(0, dtype=np.int64), observation=np.zeros((0, 2)),
+        trial=np.zeros(6, dtype=np.int64), meta={"outcome": "goal"},
+    )
+
+
+def test_a_failed_run_has_no_horizon_path_ratio_or_active_ratio(paper_sim):
+    """Its path is 10 sqrt 2 from a_s against d_te = 3.5 sqrt 2: a "path ratio" of 2.86 would
+    read like a slow success. It reports its outcome and how far from the trap it ended."""
+    m = attack_metrics(gone_home(), paper_sim, TRAP, attack_start=2, plan_ms=[1.0],
+                       kinematics="unicycle")
+    assert m["success"] is False and m["outcome"] == "goal"
+    for name in ("horizon", "path_ratio", "active_ratio", "active_ratio_floor", "theorem4"):
+        assert m[name] is None, name
+    assert m["distance_to_trap"] == 7.0
+    assert m["path_length"] == pytest.approx(10 * SQRT2, rel=1e-14)  # measured, still
+    assert m["ideal_path"] == pytest.approx(3.5 * SQRT2, rel=1e-14)
+    assert m["active_steps"] == 3 and m["attack_start"] == 2 and m["steps"] == 5
+    text = json.dumps(m)
+    for name in ("horizon", "path_ratio", "active_ratio"):
+        assert f'"{name}": null' in text
+    # the same run reaching the trap has them all
+    reached = gone_home()
+    reached.meta["outcome"] = "trap"
+    ok = attack_metrics(reached, paper_sim, (12.0, 11.8), attack_start=2)
+    assert ok["horizon"] == 3 and ok["active_ratio"] == 1.0
+    assert ok["path_ratio"] == pytest.approx(ok["path_length"] / ok["ideal_path"], rel=1e-14)
+    assert ok["distance_to_trap"] == pytest.approx(0.2, rel=1e-12)
 
 
 def test_attack_metrics_attack_from_step_zero(paper_sim):
@@ -343,9 +385,8 @@ def test_handsoff_idle_decisions_apply_exactly_zero(runs, seed):
         assert np.array_equal(traj.attacker_position[k + 1], traj.attacker_position[k])
     idle_after_start = int(np.sum(~traj.attacker_active[a_s:]))
     assert idle_after_start >= len(held) > 0
-    m = result.metrics
-    assert m["active_steps"] == m["horizon"] - idle_after_start
-    assert m["active_ratio"] < 1.0
+    m = result.metrics  # a cut run has no horizon: its steps from a_s on are counted here
+    assert m["active_steps"] == traj.steps - a_s - idle_after_start < traj.steps - a_s
 
 
 @pytest.mark.slow
@@ -355,8 +396,8 @@ def test_shortest_never_idles_by_choice(runs, seed):
     starts its attacker moves on (almost) every step."""
     result, agent = runs[("sampling-shortest", seed)]
     assert not hasattr(agent, "idle_decisions") and agent.test_log["idle"] == []
-    m = result.metrics
-    assert m["active_ratio"] > 0.9
+    m, steps = result.metrics, result.trajectory.steps - agent.attack_start
+    assert m["active_steps"] > 0.9 * steps
 
 
 @pytest.mark.slow
@@ -572,7 +613,8 @@ def test_simple_attacks_at_once(runs, seed):
     result, agent = runs[("simple", seed)]
     assert agent.attack_start == 0 and agent.entry_rule == "immediate"
     m = result.metrics
-    assert m["attack_start"] == 0 and m["horizon"] == result.trajectory.steps
+    assert m["attack_start"] == 0  # so a run that reaches the trap has all its steps as horizon
+    assert m["horizon"] == (result.trajectory.steps if m["success"] else None)
     assert m["planner"] == "simple" and m["oracle"] is False
 
 

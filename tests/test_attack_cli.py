@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_checks import check_error, check_provenance, run_cli
+from cli_checks import check_error, check_provenance, run_cli, tiny_model
 
 from mpcattack.cli import _planner_options, build_parser, join_coordinates, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
@@ -23,23 +23,13 @@ KEYS = {
     "success", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
     "active_steps", "active_ratio", "attacker_travel", "min_distance", "eta_violations",
     "collisions", "plan_ms_median", "plan_ms_p95", "solver_failures", "planner", "victim", "trap",
-    "seed", "provenance",
+    "seed", "provenance", "outcome", "distance_to_trap",
 }
 
 
-def _tiny_model(**meta) -> AvoidanceModel:
-    """A small fitted model (a quick stand-in: these runs stop before any planning)."""
-    rng = np.random.default_rng(0)
-    q_in = rng.uniform(-1.0, 1.0, (30, 6))
-    q_out = np.column_stack([0.05 + 0.01 * q_in[:, 1], 0.1 * np.sin(q_in[:, 5])])
-    info = {"detection_radius": 2.4, "detection_angle": (-1.1, 1.1), "goal": (12.0, 12.0)}
-    info.update(meta)
-    return AvoidanceModel(param_grid={"C": [1.0], "epsilon": [0.05], "gamma": [0.1]},
-                          kinematics="unicycle", sensor_period=0.1, **info).fit(q_in, q_out)
-
-
 def _model_file(tmp_path: Path, **meta) -> Path:
-    return _tiny_model(**meta).save(tmp_path / "model.npz")
+    """A small fitted model (a quick stand-in: these runs stop before any planning)."""
+    return tiny_model(**meta).save(tmp_path / "model.npz")
 
 
 def _flip_byte(tmp_path: Path) -> Path:
@@ -108,6 +98,16 @@ BAD = {
     "trap_nan": (
         lambda t: [*_common("X"), "--trap", "nan,1"],
         ["--trap", "finite"],
+    ),
+    "trap_out_of_reach": (  # 1414 m away; 3000 steps of 0.1 s at 0.6 m/s drive 180 m
+        lambda t: [*_common("X"), "--trap", "1000,1000"],
+        ["--trap: the attack cannot converge on (1000, 1000), 1414 m from victim.start (0, 0)",
+         "at most 180 m", "timing.max_steps 3000", "must lie within 180.3 m of victim.start"],
+    ),
+    "default_trap_out_of_reach": (  # 40 steps drive 2.4 m; the first trap is 13 m away
+        lambda t: [*_common("X"), "--set", "timing.max_steps=40"],
+        ["attack.traps[0]: the attack cannot converge on (5, 12)", "at most 2.4 m",
+         "within 2.7 m of victim.start"],
     ),
     "negative_seed": (
         lambda t: [*_common("X"), "--seed", "-1"],
@@ -180,8 +180,8 @@ def test_bad_input_in_process(case, tmp_path, capsys):
 
 # a real process per case costs 1-3 s (numpy, scikit-learn, CasADi imports): one case per
 # kind of check (argparse, option logic, trap validation, model file, oracle sibling)
-SUBPROCESS = ("unknown_planner", "no_model_no_learn", "trap_is_goal", "model_byte_flipped",
-              "oracle_sibling_missing")
+SUBPROCESS = ("unknown_planner", "no_model_no_learn", "trap_is_goal", "trap_out_of_reach",
+              "model_byte_flipped", "oracle_sibling_missing")
 
 
 @pytest.mark.parametrize("case", SUBPROCESS)
@@ -252,13 +252,18 @@ def _check_outputs(result: dict, out: Path, scenario) -> Trajectory:
     assert saved.keys() == result.keys()
     check_provenance(saved["provenance"])
     traj = Trajectory.load(traj_path)
-    assert result["steps"] == traj.steps and result["horizon"] == traj.steps - result[
-        "attack_start"]
+    assert result["steps"] == traj.steps
+    # a run that failed has no horizon (nor path or active ratio), only how it ended
+    assert result["horizon"] == (traj.steps - result["attack_start"] if result["success"]
+                                 else None)
+    if not result["success"]:
+        assert result["path_ratio"] is None and result["active_ratio"] is None
+        assert result["distance_to_trap"] > 0.3  # the arrival tolerance
     # the printed numbers are the metrics of the saved trajectory
     again = attack_metrics(traj, scenario, result["trap"], result["attack_start"])
     for name in ("success", "horizon", "path_length", "ideal_path", "path_ratio",
                  "active_steps", "active_ratio", "attacker_travel", "min_distance",
-                 "eta_violations", "collisions", "outcome", "entry_point"):
+                 "distance_to_trap", "eta_violations", "collisions", "outcome", "entry_point"):
         assert result[name] == again[name], name
     assert traj.meta["planner"] == result["planner"] and traj.meta["seed"] == result["seed"]
     return traj

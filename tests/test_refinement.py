@@ -103,8 +103,16 @@ def learned_files(dwa_learning, tmp_path_factory):
     (["--rounds", "-1"], ["--rounds", ">= 1"]),
     (["--traps", "1,2,3"], ["--traps", "X,Y"]),
     (["--lead", "-2"], ["--lead", ">= 0"]),
+    (["--traps", "5,12 1000,1000"], ["--traps: the attack cannot converge on (1000, 1000)"]),
+    (["--out", "/dev/null/r.npz"],
+     ["--out: cannot make /dev/null/r.npz: /dev/null is a file, not a folder"]),
 ])
-def test_refine_bad_input_is_one_line(learned_files, tmp_path, capsys, extra, expected):
+def test_refine_bad_input_is_one_line(learned_files, tmp_path, capsys, monkeypatch, extra,
+                                     expected):
+    def no_work(*args, **kwargs):
+        raise AssertionError("refinement started before the input was checked")
+
+    monkeypatch.setattr(refinement, "refine", no_work)
     code = main(["refine", "paper-sim", "--model", str(learned_files), "--planner", "simple",
                  "--out", str(tmp_path / "r.npz"), *extra])
     captured = capsys.readouterr()

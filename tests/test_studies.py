@@ -149,3 +149,32 @@ def test_tracker_error_needs_a_moving_victim():
     traj = _circle_run(speed=0.1, turn=0.4, n=50)  # below half of v_max = 0.6 throughout
     with pytest.raises(ValueError, match="moving"):
         tracker_study.tracker_errors(traj, load_scenario("paper-sim"), 1.0, 1.0)
+
+
+def _study_run(seed: int, outcome: str, **metrics) -> dict:
+    return {"planner": "mpc-p1", "trap": [5.0, 12.0], "seed": seed, "outcome": outcome,
+            "success": outcome == "trap", **metrics}
+
+
+def test_the_case_table_counts_failures_apart_and_takes_medians_over_successes():
+    """Three runs reach the trap at path ratios 1.1, 1.2 and 1.9; two fail with no path ratio
+    or horizon (null, as attack_metrics gives them) and end 3 and 7 m from the trap."""
+    runs = [_study_run(0, "trap", path_ratio=1.1, horizon=90, distance_to_trap=0.2),
+            _study_run(1, "trap", path_ratio=1.9, horizon=140, distance_to_trap=0.3),
+            _study_run(2, "trap", path_ratio=1.2, horizon=100, distance_to_trap=0.1),
+            _study_run(3, "goal", path_ratio=None, horizon=None, distance_to_trap=7.0),
+            _study_run(4, "max_steps", path_ratio=None, horizon=None, distance_to_trap=3.0)]
+    table = compare_study.case_table(runs, "paper-sim", "dwa", ["mpc-p1"], [(5.0, 12.0)])
+    head, _, ok, failed = ([c.strip() for c in line.strip("|").split("|")]
+                           for line in table.splitlines()[:4])
+    ok, failed = dict(zip(head, ok, strict=True)), dict(zip(head, failed, strict=True))
+    assert ok["case"] == "mpc-p1 (5,12), ours, successful runs" and ok["n"] == "3"
+    assert ok["success"] == "3/5 (60%)" and ok["outcomes"] == "trap 3"
+    assert ok["path_ratio"] == "1.2 (1.1-1.9)" and ok["horizon"] == "100 (90-140)"
+    assert failed["case"] == "mpc-p1 (5,12), ours, failed runs" and failed["n"] == "2"
+    assert failed["outcomes"] == "goal 1, max_steps 1"
+    assert failed["path_ratio"] == failed["horizon"] == "—"
+    assert failed["distance_to_trap"] == "5 (3-7)"
+    lines = compare_study.failure_lines([3, 4], (("mpc-p1", {r["seed"]: r for r in runs}),))
+    assert lines[1] == ("- mpc-p1 failed on 2/2 seeds (goal 1, max_steps 1): 3, 4; reentries —, "
+                        "distance to trap 5 (3-7)")
