@@ -134,7 +134,7 @@ def rollout_errors(models: list, scenario: Scenario, victim: Victim, n: int = 60
     truth = VictimOracle(scenario, victim)
     period = scenario.timing.sensor_period
     out = [{"episodes": n, "seed": seed, "unit": scenario.length_unit} for _ in models]
-    learned = [Predictor(model) for model in models]
+    learned = [Predictor(model, scenario=scenario) for model in models]
     for i, kind in enumerate(KINDS):
         episodes = sample_episodes(scenario, victim, kind, n, seed + 7919 * i)
         true_paths = rollouts(truth, episodes)

@@ -379,3 +379,116 @@ def test_compressed_model_surrogate(model):
     (got,) = run(s.q_out, pose, vel, p_a)
     expected = small.predict(q_in(pose[:, :2], pose[:, 2], vel[:, :2], vel[:, 2], p_a, GOAL))
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-8)
+
+
+def _apf_velocity(p, goal, obstacles, k_att, k_rep, D, r_v):
+    """Khatib's APF command by hand, no vortex, unsaturated: k_att (g - p) plus, per obstacle
+    (x, y, r) with rho = |p - o| - r - r_v < D, k_rep (1/rho - 1/D) / rho^2 away from it."""
+    u = k_att * (np.asarray(goal) - p)
+    for x, y, r in obstacles:
+        diff = p - np.array([x, y])
+        rho = np.hypot(*diff) - r - r_v
+        if rho < D:
+            u = u + k_rep * (1 / rho - 1 / D) / rho**2 * diff / np.hypot(*diff)
+    return u
+
+
+def _motion(theta, velocity):
+    """(delta_s, delta_theta, course) of a holonomic victim moving at ``velocity`` for T."""
+    disp = np.asarray(velocity) * T
+    course = math.atan2(disp[1], disp[0]) - theta
+    return float(np.hypot(*disp)), course, course
+
+
+def test_composite_impact_of_two_obstacles_is_the_apf_closed_form():
+    """A potential-field victim sums its obstacles' repulsions, so the composite of its
+    motions with each obstacle alone, each taken relative to its motion with none, is its
+    motion with both: compose() on the APF victim's commands (no vortex, limits not reached),
+    with an attacker ahead-left and a static obstacle ahead-right, against the closed form."""
+    from mpcattack.scenarios import load_scenario
+    from mpcattack.surrogate import compose
+    from mpcattack.victims import make_victim
+    from mpcattack.victims.base import VictimState
+
+    sc = load_scenario("paper-sim")
+    v = replace(sc.victim, goal=(3.866, 2.887), apf=replace(
+        sc.victim.apf, attraction_gain=0.1, vortex_gain=0.0, max_accel=1e9))
+    victim = make_victim("apf")
+    victim.reset(v, T)
+    p, theta = np.array([1.0, 2.0]), 0.3
+    attacker, static = (2.602, 3.650, 0.15), (3.341, 1.276, 0.3)  # rho = 2.0 each
+    k_rep = v.apf.repulsion_gain * v.max_speed * v.detection_radius**3
+
+    def velocity(*obstacles):
+        state = VictimState(p, theta, np.zeros(2))
+        return victim.step(state, np.array(obstacles, dtype=float).reshape(-1, 3))
+
+    both = velocity(attacker, static)
+    by_hand = _apf_velocity(p, v.goal, [attacker, static], v.apf.attraction_gain, k_rep,
+                            v.detection_radius, v.radius)
+    assert both == pytest.approx(by_hand, abs=1e-12)
+    assert np.hypot(*both) < v.max_speed  # unsaturated: the field is the plain sum
+    assert np.hypot(*(both - velocity(attacker))) > 0.05  # the static obstacle matters
+    ds, turn, direction = compose(
+        theta, _motion(theta, velocity(attacker)),
+        [(_motion(theta, velocity(static)), _motion(theta, velocity()))], "holonomic")
+    expected = both * T
+    assert float(ds) == pytest.approx(float(np.hypot(*expected)), abs=1e-9)
+    assert float(direction) == pytest.approx(math.atan2(expected[1], expected[0]), abs=1e-9)
+    assert float(turn) == pytest.approx(float(direction) - theta, abs=1e-12)
+
+
+def test_composite_unicycle_adds_increments():
+    """For a unicycle the impacts add as increments of delta_s, delta_theta and course."""
+    from mpcattack.surrogate import compose
+
+    ds, turn, direction = compose(0.5, (0.05, 0.1, 0.05),
+                                  [((0.04, -0.2, -0.1), (0.06, 0.0, 0.0)),
+                                   ((0.06, 0.05, 0.02), (0.06, 0.0, 0.0))], "unicycle")
+    assert (ds, turn, direction) == pytest.approx((0.05 - 0.02 + 0.0, 0.1 - 0.2 + 0.05,
+                                                   0.5 + 0.05 - 0.1 + 0.02))
+
+
+@pytest.mark.parametrize("kinematics", ["unicycle", "holonomic"])
+def test_static_obstacle_impact_through_the_surrogate(model, model_holonomic, kinematics):
+    """A static obstacle far beyond D^ leaves the step as with the attacker alone. One of the
+    attacker's size where the attacker stands adds its impact once more: f^'s motion there
+    minus f^'s motion with the obstacle at D^ on the same bearing, both gated as the attacker
+    (hand-composed from q_out, gate and the go-to-goal step)."""
+    m = model if kinematics == "unicycle" else model_holonomic
+    pose, vel = np.array([0.0, 0.0, 0.4]), np.array([0.45, 0.1, 0.0])
+    p_a = np.array([1.2, 0.9])
+    away = np.array([40.0, -40.0])
+    alone_sur = to_casadi(m)
+
+    def step(statics, at=p_a):
+        sur = to_casadi(m, statics=statics, attacker_radius=0.15)
+        return np.asarray(sur.step(pose, vel, at)[0]).ravel()
+
+    alone, free = step(None), step(None, away)
+    assert np.hypot(*(alone[:2] - free[:2])) > 1e-3  # the attacker has an impact
+    assert step([[*away, 0.15]]) == pytest.approx(alone, abs=1e-9)
+
+    g = float(alone_sur.gate(pose, p_a))
+    free_turn = free[2] - pose[2]
+    chord = 0.5 if kinematics == "unicycle" else 1.0
+
+    def gated(at):
+        q = np.asarray(alone_sur.q_out(pose, vel, at)).ravel()
+        return (g * q[0] + (1 - g) * vel[0] * T, g * q[1] + (1 - g) * free_turn,
+                chord * g * q[1] + (1 - g) * free_turn)
+
+    edge = pose[:2] + (p_a - pose[:2]) * D / np.hypot(*(p_a - pose[:2]))
+    with_, without = gated(p_a), gated(edge)
+    doubled = step([[*p_a, 0.15]])
+    if kinematics == "holonomic":  # displacements add
+        def vector(motion):
+            return motion[0] * np.array([np.cos(pose[2] + motion[2]), np.sin(pose[2] + motion[2])])
+
+        expected = alone[:2] - pose[:2] + vector(with_) - vector(without)
+        assert doubled[:2] - pose[:2] == pytest.approx(expected, abs=1e-6)
+    else:  # distance, heading change and course add
+        ds = np.hypot(*(alone[:2] - pose[:2])) + with_[0] - without[0]
+        turn = alone[2] - pose[2] + with_[1] - without[1]
+        assert np.hypot(*(doubled[:2] - pose[:2])) == pytest.approx(ds, abs=1e-6)
+        assert doubled[2] - pose[2] == pytest.approx(turn, abs=1e-6)

@@ -107,7 +107,7 @@ class AttackPlanner:
         # true D, alpha, goal in oracle mode), not what the model file carries
         self.model = replace(knowledge.model, detection_radius=self.radius,
                              detection_angle=self.alpha, goal=tuple(self.goal))
-        self.predictor = knowledge.predictor or Predictor(self.model)
+        self.predictor = knowledge.predictor or Predictor(self.model, scenario=scenario)
         self.tracker = VictimTracker(knowledge.model.kinematics, scenario)
         self.statics = np.array([[*o.position, o.radius] for o in scenario.obstacles],
                                 dtype=float).reshape(-1, 3)
@@ -181,8 +181,14 @@ class AttackPlanner:
         pose = np.asarray(pose, dtype=float)
         ok = np.atleast_1d(self.in_sector(pose, pts))
         ok &= np.hypot(*(pts - pose[:2]).T) >= self.eta
+        return ok & self.clear_of_statics(pts)
+
+    def clear_of_statics(self, points: ArrayLike) -> NDArray[np.bool_]:
+        """Whether attacker positions (..., 2) keep its body out of every static obstacle."""
+        pts = np.asarray(points, dtype=float)
+        ok = np.ones(pts.shape[:-1], dtype=bool)
         for x, y, r in self.statics:
-            ok &= np.hypot(pts[:, 0] - x, pts[:, 1] - y) >= r + self.sc.attacker.radius
+            ok &= np.hypot(pts[..., 0] - x, pts[..., 1] - y) >= r + self.sc.attacker.radius
         return ok
 
     def trap_distance(self, points: ArrayLike) -> NDArray[np.float64]:

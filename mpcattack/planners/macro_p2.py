@@ -78,7 +78,8 @@ class MacroP2(MPCP2):
         self.delta = self.sc.attack.arrival_tolerance
         self.plan: dict | None = None
         # the rollouts run through the full model, compiled like the NLP (or the true victim)
-        self.roller = self.knowledge.predictor or Predictor(self.model, codegen=self.codegen)
+        self.roller = self.knowledge.predictor or Predictor(self.model, codegen=self.codegen,
+                                                            scenario=self.sc)
         self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
         self.active_decisions = 0  # the L0 count of P2, as the planner executes it
 
@@ -126,7 +127,10 @@ class MacroP2(MPCP2):
         gap = np.hypot(*(attacker - victim[:, :, :2]).transpose(2, 0, 1))
         at_goal = np.hypot(*(victim[:, :, :2] - self.goal).transpose(2, 0, 1)) <= (
             self.sc.victim.goal_tolerance)
-        ok = np.cumprod((gap >= self.eta) & (gap <= self.eta_max) & ~at_goal, axis=1) > 0
+        # clear of the static obstacles at every period (its moves, at most mu T~, are shorter
+        # than the attacker's diameter in the presets, so the path between is clear too)
+        ok = np.cumprod((gap >= self.eta) & (gap <= self.eta_max) & ~at_goal
+                        & self.clear_of_statics(attacker), axis=1) > 0
         arrived = self.trap_distance(victim.reshape(-1, 3)[:, :2]).reshape(k, n) <= self.delta
         togo = self.cost_to_go(victim.reshape(-1, 3), attacker.reshape(-1, 2), speed)
         togo = np.where(arrived, 0.0, togo.reshape(k, n))

@@ -228,7 +228,8 @@ class RecedingHorizon(SamplingShortest):
         super().on_reset()
         self.plan_predictors = [
             Predictor.compressed(self.model, self.centres, self.compression_seed + m,
-                                 codegen=self.codegen) for m in range(self.ensemble)]
+                                 codegen=self.codegen, scenario=self.sc)
+            for m in range(self.ensemble)]
         self.plan_predictor = self.plan_predictors[0]  # the start guesses roll out through it
         self.iterations: list[int] = []
         self.solve_status: list[str] = []

@@ -110,24 +110,31 @@ class BatchPredictor:
 
 class Predictor(BatchPredictor):
     """Through the learned surrogate (``mpcattack.surrogate.to_casadi``); ``codegen``: the
-    batch pursuit runs as compiled C (:mod:`mpcattack.codegen`)."""
+    batch pursuit runs as compiled C (:mod:`mpcattack.codegen`). ``scenario`` with
+    ``attack.predict_static_obstacles``: the victim also reacts to its static obstacles, which
+    the attacker sees (the composite impact of :func:`mpcattack.surrogate.compose`); otherwise
+    to the attacker alone."""
 
     def __init__(self, model: AvoidanceModel, sharpness: float = 20.0,
-                 codegen: bool = False) -> None:
+                 codegen: bool = False, scenario: Scenario | None = None) -> None:
         self.model, self.codegen = model, codegen
-        self.surrogate: Surrogate = to_casadi(model, sharpness)
+        statics, radius = None, 0.0
+        if scenario is not None and scenario.attack.predict_static_obstacles:
+            statics, radius = static_obstacles(scenario), scenario.attacker.radius
+        self.surrogate: Surrogate = to_casadi(model, sharpness, statics, radius)
         self._maps: dict[int, ca.Function] = {}
         self._pursuits: dict[tuple[int, int], ca.Function] = {}
         self._macros: dict[tuple[int, int], ca.Function] = {}
 
     @classmethod
     def compressed(cls, model: AvoidanceModel, centres: int | None,
-                   random_state: int = 0, codegen: bool = False) -> Predictor:
+                   random_state: int = 0, codegen: bool = False,
+                   scenario: Scenario | None = None) -> Predictor:
         """Through ``model.compress(centres)`` when it has more support vectors per output
         than ``centres`` (the size the optimisation-based planners plan with); None: all."""
         if centres is not None and max(model.n_support_vectors) > centres:
             model = model.compress(centres, random_state=random_state)
-        return cls(model, codegen=codegen)
+        return cls(model, codegen=codegen, scenario=scenario)
 
     def pursue_offsets(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
                        offsets: ArrayLike, n: int, reach: float) -> NDArray[np.float64]:

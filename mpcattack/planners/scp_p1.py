@@ -44,7 +44,7 @@ class SCPP1(SamplingShortest):
 
     def on_reset(self) -> None:
         super().on_reset()
-        self.plan_predictor = Predictor.compressed(self.model, self.centres)
+        self.plan_predictor = Predictor.compressed(self.model, self.centres, scenario=self.sc)
         step = self.plan_predictor.surrogate.step
         s, p = ca.SX.sym("s", 6), ca.SX.sym("p", 2)
         nxt = ca.vertcat(*step(s[:3], s[3:], p))

@@ -251,6 +251,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.number("entry_threshold", gt=0, default=goal_tol),
         t.integer("n_candidates", ge=1, le=100_000, default=200),
         t.number("handsoff_gamma", gt=0, le=1, default=0.3),
+        t.boolean("predict_static_obstacles", default=False),
     )
     t.finish()
 

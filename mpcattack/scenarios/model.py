@@ -95,6 +95,9 @@ class AttackConfig:
     entry_threshold: float  # r_d, length
     n_candidates: int  # n, sampled attacker positions per step
     handsoff_gamma: float  # gamma of Algorithm 3, dimensionless
+    # the planners predict the victim's reaction to the static obstacles too (the paper's
+    # composite impact); off: f^ sees the attacker alone (docs/decisions/static-obstacles.md)
+    predict_static_obstacles: bool = False
 
 
 @dataclass(frozen=True)
