@@ -1,11 +1,10 @@
 """Compiled CasADi solvers and functions: generated C, built once with the system C compiler and
 kept in a cache keyed by the source's hash.
 
-CasADi's SX virtual machine interprets the expression graph; as compiled C, the MPC planners'
-FATROP solves take less than half the time, IPOPT's about 1/1.6
-(``benchmarks/bench_planners.py``; docs/results/mpc.md). Compiling the MPC problem
-takes about 20 s, so each shared object is cached: a problem already built once (same
-surrogate, horizon and options, byte-identical C) is loaded, not compiled.
+CasADi's SX virtual machine interprets the expression graph; as compiled C the MPC planners'
+solves take far less time (docs/decisions/mpc-codegen.md). Compiling the MPC problem takes
+about 20 s, so each shared object is cached: a problem already built once (same surrogate,
+horizon and options, byte-identical C) is loaded, not compiled.
 
 The cache directory is ``$MPCATTACK_CACHE`` or ``~/.cache/mpcattack``; the compiler ``$CC`` or
 ``gcc``; the flags ``FLAGS`` (no fast-math: the compiled arithmetic is the virtual machine's).

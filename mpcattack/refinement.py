@@ -1,8 +1,9 @@
 """Episodic refinement of f^ (beyond the paper): attack, learn from the victim's reactions, refit.
 
 Algorithm 1 excites a victim that is heading for its goal, so J holds few samples of a victim
-held far off that heading, which is where an attack keeps it (docs/results/mpc.md: the learned
-model misses the push of an attacker ahead and to one side of a victim whose goal is behind).
+held far off that heading, which is where an attack keeps it (the learned model misses the push
+of an attacker ahead and to one side of a victim whose goal is behind:
+docs/decisions/refinement.md).
 Each round of :func:`refine` runs attack *episodes* with the current model, each a mission of
 the victim from its start, watched through the same sensor and built into samples exactly as J
 is (RTS-smoothed states, the attacker inside the learned sector: ``episode_samples``), and then

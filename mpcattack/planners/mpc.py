@@ -39,7 +39,7 @@ from mpcattack.planners.sampling_shortest import SamplingShortest
 SOLVERS = ("fatrop", "ipopt", "sqp")
 HESSIANS = ("exact", "limited-memory")
 # FATROP's barrier starts low (mu_init): the start, the shifted plan, is near the solution
-# (docs/results/mpc.md)
+# (docs/decisions/mpc-solver.md)
 _FATROP = {"print_time": False, "structure_detection": "auto", "fatrop.print_level": 0,
            "fatrop.tol": 1e-4, "fatrop.mu_init": 1e-4}
 _IPOPT = {
@@ -120,10 +120,9 @@ class RecedingHorizon(SamplingShortest):
     :class:`~mpcattack.planners.attack.AttackPlanner`'s, but the MPC planners choose their
     start themselves by default (``lead=None``: the start point on T_g from which the
     victim's path to the trap, at its learned turning radius, is shortest) and shadow the
-    victim before the attack by default (their start rule: on paper-sim's (5,12), lead 3, 50
-    seeds, it shortens mpc-p1's median path ratio from 1.333 to 1.247 and mpc-p2's from 1.333
-    to 1.246, both still 50/50; docs/results/mpc.md); ``shadow=False`` is
-    Algorithm 2's wait beside p_s.
+    victim before the attack by default, so that the attack begins a short move from eq. (21)
+    instead of a walk from the wait spot while the victim drives on
+    (docs/decisions/attack-start.md); ``shadow=False`` is Algorithm 2's wait beside p_s.
     """
 
     name = "mpc"
@@ -267,7 +266,7 @@ class RecedingHorizon(SamplingShortest):
                 states += [pose_n, vel_n]
                 # FATROP needs every term within one stage, so x_{j+1} enters the stage's
                 # terms as f^(x_j, P_j); IPOPT and SQP take the next stage's variable, whose
-                # Hessian is far cheaper (IPOPT: 10.6 against 17.3 ms a decision)
+                # Hessian is far cheaper (docs/decisions/mpc-solver.md)
                 ahead = pose_n if self.solver_name == "fatrop" else s[j + 1][6 * m:6 * m + 3]
                 stages.append(Stage(j, P, s[j][6 * M:], x[:3], ahead))
             rows += [(e, 0.0, 0.0, "dynamics")

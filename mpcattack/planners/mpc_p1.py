@@ -7,20 +7,11 @@ inside the learned sector of the victim at that instant (``||P_j - p_v,j|| <= ma
 the inner side of both boundary rays, a linear condition given the victim's heading). Cost: the
 victim's predicted path length over the horizon plus ``||p^_v(N) - p_t||``, an admissible bound
 on the rest of its path, and a small regularisation of the moves: their squares, and the L1 move
-cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion, at most 0.1
-over a horizon against about 0.6 of predicted path). The attack starts by Algorithm 2's rule
-(the victim within r_d of p_s); before it the attacker shadows the victim out of its sector
-(``shadow``, the MPC planners' default) instead of waiting beside p_s.
-The solver (FATROP by default) stops after ``max_iter`` 15 iterations; with the move cost
-most solves use the whole budget, and a stopped iterate that meets the hard constraints is
-executed. With ``solver="ipopt"`` the barrier parameter comes from the LOQO rule
-(``mu_oracle``), which makes an iteration about a fifth cheaper than IPOPT's default quality
-function and gives the same paths at this budget.
-
-The L1 term is measured (docs/results/mpc.md): on paper-sim, lead 3, 50 seeds per
-trap, without it mpc-p1 reached 46/50 and 42/50 seeds; with it 50/50 and 50/50. Each metre the
-attacker travels now costs, so it travels less (median 28.3 m against 31.8 m on (-10,15)) and
-drops out of the sector less often (2 re-entries a run against 15).
+cost :meth:`RecedingHorizon.move_cost` (``move_weight`` 0.01 per ``mu T~`` of motion). Over a
+1 s horizon several plans predict about the same path; the move cost makes every metre the
+attacker travels count, so it travels less and drops out of the sector less often
+(docs/decisions/mpc-cost.md). The start, the solver and its iteration cap are
+:class:`RecedingHorizon`'s.
 """
 
 from __future__ import annotations

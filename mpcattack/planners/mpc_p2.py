@@ -15,13 +15,10 @@ where the surrogate was learned, with re-entry toward eq. (21) from outside it
 (``reenter=True``); with ``sector=False`` the (27d) band alone, the attacker free to wait
 outside the sector.
 
-The defaults are measured (docs/results/mpc.md): on paper-sim's trap (-10,15), 20 seeds,
-``move_weight`` 0.01 reached the trap on 20/20 (0.015: 8/20, 0.02: 0/20); the earlier
-defaults, the pure P2 form (``move_weight=0.05, path_weight=0, sector=False, reenter=False``),
-0/20. ``idle_tolerance`` 0.7 (FATROP, lead 3, the refined model, 50 seeds per
-trap): 50/50 on both traps at active ratios 0.631 and 0.604, against 0.696 and 0.672 with 0.5,
-the paths per seed unchanged (median ratio 1.0000 on both); 0.9 gave 50/50 at 0.601 and 0.566,
-but 1.0 % and 0.3 % longer paths and an eta violation.
+The pure P2 form (``move_weight=0.05, path_weight=0, sector=False, reenter=False``) lets the
+victim turn back to its goal while the attacker idles, because over a 1 s horizon idling costs
+nothing; the defaults, and ``idle_tolerance`` 0.7 (more idle steps at the same paths; higher
+values lengthen them), are measured in docs/decisions/mpc-cost.md.
 """
 
 from __future__ import annotations
