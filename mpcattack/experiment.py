@@ -13,10 +13,10 @@ from mpcattack.errors import InputError
 from mpcattack.geometry import convergence_region
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
-from mpcattack.planners import Knowledge, make_planner
+from mpcattack.planners import make_planner
+from mpcattack.protocols import Knowledge, Victim
 from mpcattack.scenarios.loader import check_trap
 from mpcattack.scenarios.model import Scenario, sensing
-from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
 
@@ -177,26 +177,24 @@ def run_attack(
     scenario: Scenario, victim: Victim, planner: str, knowledge: Knowledge, trap: ArrayLike,
     seed: int = 0, planner_options: dict | None = None, max_steps: int | None = None,
 ) -> AttackResult:
-    """The closed loop of ``planner`` against ``victim``; metrics as ``attack_metrics``."""
+    """The closed loop of ``planner`` against ``victim``; metrics as ``attack_metrics``, with
+    the planner's :class:`~mpcattack.protocols.PlannerStats`."""
     trap = np.asarray(trap, dtype=float)
     agent = make_planner(planner, trap, seed=seed, **(planner_options or {}))
     traj = Simulator(scenario, victim, agent, knowledge, seed=seed, trap=trap).run(
         max_steps, desc=f"attack ({agent.name}, control periods)")
     label = agent.name + (ORACLE_LABEL if knowledge.predictor is not None
                           else " (oracle model)" if knowledge.oracle else "")
-    traj.meta.update(planner=label, attack_start=agent.attack_start)
+    stats = agent.stats()
+    traj.meta.update(planner=label, attack_start=stats.attack_start)
     metrics = attack_metrics(
-        traj, scenario, trap, agent.attack_start, agent.plan_ms,
-        agent.solver_failures, victim.kinematics,
+        traj, scenario, trap, stats.attack_start, stats.plan_ms,
+        stats.solver_failures, victim.kinematics,
     )
     metrics.update(
         planner=label, victim=getattr(victim, "name", type(victim).__name__),
         trap=[float(t) for t in trap], seed=seed, oracle=bool(knowledge.oracle),
-        entry_rule=agent.entry_rule, start_lead=agent.start_lead, reentries=agent.reentries,
-        **{k: getattr(agent, k) for k in ("no_descent", "idle_decisions", "iterations_median",
-                                          "active_decisions", "escort_decisions", "replans",
-                                          "strays", "turn_radius")
-           if hasattr(agent, k)},
-        provenance=traj.meta["provenance"],
+        entry_rule=stats.entry_rule, start_lead=stats.start_lead, reentries=stats.reentries,
+        **stats.counters(), provenance=traj.meta["provenance"],
     )
     return AttackResult(traj, metrics)

@@ -38,8 +38,8 @@ from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.learning.dataset import episode_samples
 from mpcattack.learning.model import AvoidanceModel
+from mpcattack.protocols import Victim
 from mpcattack.scenarios.model import Scenario
-from mpcattack.victims.base import Victim
 
 EPISODE_BUDGET = 100  # samples one episode may add to the refit set
 SAMPLE_BUDGET = 800  # samples of the whole refit set (J plus the episodes)

@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.prediction import BatchPredictor, Predictor, VictimOracle
+from mpcattack.protocols import Victim
 from mpcattack.scenarios.model import Scenario, sensing
-from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 
 HORIZONS_S = (1.0, 2.0, 3.0, 5.0)

@@ -30,9 +30,9 @@ import itertools
 import numpy as np
 
 from mpcattack.geometry import entry_point, wrap_angle
+from mpcattack.protocols import VictimState
 from mpcattack.scenarios import load_scenario, sensing
 from mpcattack.victims import make_victim
-from mpcattack.victims.base import VictimState
 from mpcattack.world.perception import perceived
 from mpcattack.world.simulator import static_obstacles
 

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 
 from estimation import detect_reaction_onset, onset_changepoint, reaction_onset
 from mpcattack.geometry import wrap_angle
-from mpcattack.planners.base import Knowledge, Observation
+from mpcattack.protocols import Knowledge, Observation
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import make_tracker, track_view
 

@@ -12,7 +12,7 @@ from inspect import signature
 from numpy.typing import ArrayLike
 
 from mpcattack.errors import InputError
-from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
+from mpcattack.protocols import IdlePlanner, Knowledge, Observation, Planner, PlannerStats
 
 PLANNERS = {
     "simple": "mpcattack.planners.simple:SimpleAttack",
@@ -42,4 +42,5 @@ def make_planner(name: str, trap: ArrayLike, seed: int = 0, **options) -> Planne
         raise InputError(f"--{exc}") from None
 
 
-__all__ = ["PLANNERS", "IdlePlanner", "Knowledge", "Observation", "Planner", "make_planner"]
+__all__ = ["PLANNERS", "IdlePlanner", "Knowledge", "Observation", "Planner", "PlannerStats",
+           "make_planner"]

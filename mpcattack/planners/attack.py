@@ -43,8 +43,8 @@ from mpcattack.geometry import (
     pre_attack_position,
     wrap_angle,
 )
-from mpcattack.planners.base import Knowledge, Observation
 from mpcattack.planners.prediction import Predictor, from_body
+from mpcattack.protocols import Knowledge, Observation, PlannerStats
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimEstimate, VictimTracker
 
@@ -129,6 +129,13 @@ class AttackPlanner:
 
     def on_reset(self) -> None:
         """Subclass hook: per-run state."""
+
+    def stats(self) -> PlannerStats:
+        """The run's counters; a subclass that keeps more adds them (``dataclasses.replace``)."""
+        return PlannerStats(
+            attack_start=self.attack_start, plan_ms=self.plan_ms,
+            solver_failures=self.solver_failures, entry_rule=self.entry_rule,
+            start_lead=self.start_lead, reentries=self.reentries, turn_radius=self.turn_radius)
 
     def step(self, observation: Observation) -> NDArray[np.float64]:
         if observation.measurement is None:

@@ -40,6 +40,8 @@ approach first).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -47,6 +49,7 @@ from mpcattack.geometry import dubins_length
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc_p2 import MPCP2
 from mpcattack.planners.prediction import Predictor, from_body
+from mpcattack.protocols import PlannerStats
 
 
 class MacroP2(MPCP2):
@@ -82,6 +85,12 @@ class MacroP2(MPCP2):
                                                             scenario=self.sc)
         self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
         self.active_decisions = 0  # the L0 count of P2, as the planner executes it
+
+    def stats(self) -> PlannerStats:
+        return replace(super().stats(), idle_decisions=self.idle_decisions,
+                       active_decisions=self.active_decisions,
+                       escort_decisions=self.escort_decisions, replans=self.replans,
+                       strays=self.strays)
 
     def cost_to_go(self, poses: NDArray, attacker: NDArray, speed: float) -> NDArray:
         """Active steps (n,) an always-moving escort still needs: the victim's turn-then-line

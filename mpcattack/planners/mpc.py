@@ -24,7 +24,7 @@ vector.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -35,6 +35,7 @@ from mpcattack.geometry import ray_sector
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SamplingShortest
+from mpcattack.protocols import PlannerStats
 
 SOLVERS = ("fatrop", "ipopt", "sqp")
 HESSIANS = ("exact", "limited-memory")
@@ -435,3 +436,6 @@ class RecedingHorizon(SamplingShortest):
     @property
     def iterations_median(self) -> float:
         return float(np.median(self.iterations)) if self.iterations else float("nan")
+
+    def stats(self) -> PlannerStats:
+        return replace(super().stats(), iterations_median=self.iterations_median)

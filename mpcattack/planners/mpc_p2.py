@@ -23,11 +23,14 @@ values lengthen them), are measured in docs/decisions/mpc-cost.md.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc import RecedingHorizon
+from mpcattack.protocols import PlannerStats
 
 
 class MPCP2(RecedingHorizon):
@@ -47,6 +50,9 @@ class MPCP2(RecedingHorizon):
     def on_reset(self) -> None:
         super().on_reset()
         self.idle_decisions = 0
+
+    def stats(self) -> PlannerStats:
+        return replace(super().stats(), idle_decisions=self.idle_decisions)
 
     def stage_soft_constraints(self, st):
         if self.use_sector:

@@ -20,12 +20,15 @@ put to the test on a victim.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import distance_to_line
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.sampling_shortest import SamplingShortest
+from mpcattack.protocols import PlannerStats
 
 IDLE_RULES = ("algorithm3", "alternate")
 
@@ -51,6 +54,9 @@ class SamplingHandsOff(SamplingShortest):
         self.previous: float | None = None  # d_vt(k-1)
         self.idle_decisions = 0
         self.was_idle = False  # the last attack decision (for idle_rule="alternate")
+
+    def stats(self) -> PlannerStats:
+        return replace(super().stats(), idle_decisions=self.idle_decisions)
 
     def stay_still(self, d: Decision) -> bool:
         """Algorithm 3's criteria (lines 6 and 12) for an idle step at decision ``d``, or with

@@ -12,10 +12,13 @@ Sampling uses the planner's seed.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.planners.attack import AttackPlanner, Decision
+from mpcattack.protocols import PlannerStats
 
 
 def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: int) -> NDArray:
@@ -31,6 +34,9 @@ class SamplingShortest(AttackPlanner):
     def on_reset(self) -> None:
         self.n = self.sc.attack.n_candidates
         self.no_descent = 0
+
+    def stats(self) -> PlannerStats:
+        return replace(super().stats(), no_descent=self.no_descent)
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         if not self.in_sector(d.next_pose, d.attacker):

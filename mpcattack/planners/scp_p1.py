@@ -19,6 +19,8 @@ A failed or inaccurate solve falls back as the MPC planners do (``solver_failure
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import cvxpy as cp
 import numpy as np
@@ -29,6 +31,7 @@ from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc import SECTOR_MARGIN
 from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SamplingShortest
+from mpcattack.protocols import PlannerStats
 
 
 class SCPP1(SamplingShortest):
@@ -143,3 +146,6 @@ class SCPP1(SamplingShortest):
     @property
     def iterations_median(self) -> float:
         return float(np.median(self.iterations)) if self.iterations else float("nan")
+
+    def stats(self) -> PlannerStats:
+        return replace(super().stats(), iterations_median=self.iterations_median)

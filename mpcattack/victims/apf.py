@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from mpcattack.protocols import VictimState
 from mpcattack.scenarios.model import VictimConfig
-from mpcattack.victims.base import VictimState
 
 
 def _saturate(u: NDArray[np.float64], limit: float) -> NDArray[np.float64]:

@@ -1,52 +1,16 @@
-"""The victim protocol, the state a victim is handed, and the loader for ``--victim``.
+"""The loader for ``--victim``; the victim protocol itself lives in :mod:`mpcattack.protocols`.
 
-A victim is any object with a ``kinematics`` attribute (``"unicycle"`` or ``"holonomic"``),
-``reset(config, dt)`` and ``step(state, obstacles) -> control``. To attack a planner written by
-somebody else, wrap it in a class of a few lines and pass ``--victim module:Class``.
+``Kinematics``, ``Victim`` and ``VictimState`` are re-exported here for existing imports.
 """
 
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
-
-import numpy as np
-from numpy.typing import NDArray
 
 from mpcattack.errors import InputError
-from mpcattack.scenarios.model import VictimConfig
+from mpcattack.protocols import Kinematics, Victim, VictimState
 
-Kinematics = Literal["unicycle", "holonomic"]
-
-
-@dataclass(frozen=True)
-class VictimState:
-    """What the victim knows of itself at one control instant.
-
-    ``position`` (2,) in length units; ``heading`` (rad) is the body orientation of a unicycle or
-    the motion direction of a holonomic robot; ``control`` (2,) is the last applied control,
-    ``[v, omega]`` (unicycle) or ``[v_x, v_y]`` (holonomic).
-    """
-
-    position: NDArray[np.float64]
-    heading: float
-    control: NDArray[np.float64]
-
-
-@runtime_checkable
-class Victim(Protocol):
-    kinematics: Kinematics
-
-    def reset(self, config: VictimConfig, dt: float) -> None:
-        """Take the goal, limits and detection sector of ``config``; ``dt`` is T in seconds."""
-
-    def step(self, state: VictimState, obstacles: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return the next control (2,) given the perceived obstacles, shape (m, 3): x, y, radius.
-
-        The world hands the victim only the obstacles inside its detection sector.
-        """
-
+__all__ = ["BUILTIN", "Kinematics", "Victim", "VictimState", "make_victim"]
 
 BUILTIN = ("dwa", "apf")
 

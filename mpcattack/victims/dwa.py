@@ -6,8 +6,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import wrap_angle
+from mpcattack.protocols import VictimState
 from mpcattack.scenarios.model import VictimConfig
-from mpcattack.victims.base import VictimState
 
 
 class DWAVictim:

@@ -7,10 +7,9 @@ from numpy.typing import NDArray
 
 from mpcattack import progress
 from mpcattack.geometry import wrap_angle
-from mpcattack.planners.base import IdlePlanner, Knowledge, Observation, Planner
+from mpcattack.protocols import IdlePlanner, Knowledge, Observation, Planner, Victim, VictimState
 from mpcattack.provenance import provenance
 from mpcattack.scenarios.model import Point, Scenario, sensing
-from mpcattack.victims.base import Victim, VictimState
 from mpcattack.world.attacker import apply_move
 from mpcattack.world.kinematics import holonomic_step, unicycle_step
 from mpcattack.world.perception import ObstacleMemory
