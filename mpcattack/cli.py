@@ -22,7 +22,7 @@ from mpcattack.errors import InputError, LearningFailed
 from mpcattack.provenance import provenance, summary
 
 if TYPE_CHECKING:  # the commands import what they run when they run
-    from mpcattack.planners import Knowledge
+    from mpcattack.protocols import Knowledge
     from mpcattack.scenarios.model import Scenario
     from mpcattack.world.trajectory import Trajectory
 
@@ -292,7 +292,7 @@ def _planner_options(args: argparse.Namespace) -> dict:
     """Options the chosen planner takes from the command line (only those given), checked on
     the planner before any work starts."""
     from mpcattack.experiment import parse_planner_options
-    from mpcattack.planners import make_planner
+    from mpcattack.registry import make_planner
 
     given = {"solver": args.solver, "horizon": args.horizon, "lead": args.lead,
              "codegen": False if args.no_codegen else None}
@@ -337,6 +337,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mpcattack", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"mpcattack {version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from mpcattack.registry import victim_names
+
+    victim_help = (f"{', '.join(victim_names())} or module:Class (default: the scenario's "
+                   "kind)")
 
     p = sub.add_parser("scenarios", help="list the shipped scenario presets")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -344,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run the victim with the attacker idle")
     _scenario_arguments(p)
-    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--victim", help=victim_help)
     p.add_argument("--seed", type=_at_least(int, 0), default=0, help="random seed (sensor noise)")
     p.add_argument("--out", help="output folder for trajectory.npz and run.png")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
@@ -352,7 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("learn", help="Algorithm 1: infer D, alpha, the goal and learn f^ (SVR)")
     _scenario_arguments(p)
-    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--victim", help=victim_help)
     p.add_argument("--samples", type=_at_least(int, 10),
                    help="excitation samples k_max (default: the scenario's learning.n_samples)")
     p.add_argument("--sigma", type=_at_least(float, 0.0),
@@ -364,17 +368,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the learning metrics as JSON")
     p.set_defaults(func=cmd_learn)
 
-    from mpcattack.planners import PLANNERS
     from mpcattack.refinement import EPISODE_BUDGET, SAMPLE_BUDGET
+    from mpcattack.registry import planner_names
+
+    planners = planner_names()
 
     p = sub.add_parser("refine", help="attack episodes with a learned model, then refit f^ on "
                                       "J plus their samples (beyond the paper)")
     _scenario_arguments(p)
     p.add_argument("--model", required=True,
                    help="model file from mpcattack learn (its -excitation.npz beside it)")
-    p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
-                   help=f"the episodes' planner, one of {', '.join(PLANNERS)}")
-    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--planner", required=True, choices=planners, metavar="NAME",
+                   help=f"the episodes' planner, one of {', '.join(planners)}")
+    p.add_argument("--victim", help=victim_help)
     p.add_argument("--traps", default="all",
                    help="'all' (the scenario's traps) or X,Y [X,Y ...]")
     p.add_argument("--episodes", type=_at_least(int, 1), default=2,
@@ -399,12 +405,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("attack", help="drive the victim into a trap with a planner")
     _scenario_arguments(p)
-    p.add_argument("--planner", required=True, choices=list(PLANNERS), metavar="NAME",
-                   help=f"one of {', '.join(PLANNERS)}")
+    p.add_argument("--planner", required=True, choices=planners, metavar="NAME",
+                   help=f"one of {', '.join(planners)}")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--model", help="learned model file (.npz) from mpcattack learn")
     src.add_argument("--learn", action="store_true", help="run Algorithm 1 first")
-    p.add_argument("--victim", help="dwa, apf or module:Class (default: the scenario's kind)")
+    p.add_argument("--victim", help=victim_help)
     p.add_argument("--trap", help="X,Y (default: the scenario's first trap)")
     p.add_argument("--oracle", action="store_true",
                    help="hand the planner the true D, alpha, goal and the ground-truth model "

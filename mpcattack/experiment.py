@@ -13,8 +13,8 @@ from mpcattack.errors import InputError
 from mpcattack.geometry import convergence_region
 from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
-from mpcattack.planners import make_planner
 from mpcattack.protocols import Knowledge, Victim
+from mpcattack.registry import make_planner
 from mpcattack.scenarios.loader import check_trap
 from mpcattack.scenarios.model import Scenario, sensing
 from mpcattack.world.simulator import Simulator

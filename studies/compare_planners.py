@@ -12,12 +12,13 @@ pair of planners run on the same seeds, and paired medians of every two planners
         --model runs/models/sim-dwa.npz --out runs/compare/paper-sim-dwa
 
 Without ``--model`` the victim is learned once (Algorithm 1, seed 0; excitation checkpoint and
-model in ``--out``, reused on a rerun). Planner names are those of ``mpcattack.planners.PLANNERS``
-at run time, so planners registered later work unchanged. ``--planner-option KEY=VALUE``
-(repeatable; VALUE read as JSON, else as text) is passed to every planner of the study, e.g.
-``--planners mpc-p1 --planner-option compression_seed=1``; ``PLANNER:KEY=VALUE`` to that planner
-only, e.g. ``--planners sampling-shortest sampling-handsoff --planner-option
-sampling-handsoff:idle_rule=alternate``.
+model in ``--out``, reused on a rerun). Planner names are those of
+``mpcattack.registry.planner_names()`` at run time (the built-in ones and those other packages
+register by entry point), so planners registered later work unchanged.
+``--planner-option KEY=VALUE`` (repeatable; VALUE read as JSON, else as text) is passed to
+every planner of the study, e.g. ``--planners mpc-p1 --planner-option compression_seed=1``;
+``PLANNER:KEY=VALUE`` to that planner only, e.g. ``--planners sampling-shortest
+sampling-handsoff --planner-option sampling-handsoff:idle_rule=alternate``.
 """
 
 from __future__ import annotations
@@ -514,7 +515,7 @@ def main() -> None:
 
     from mpcattack.errors import InputError
     from mpcattack.experiment import parse_traps, theorem2_warning
-    from mpcattack.planners import PLANNERS, make_planner
+    from mpcattack.registry import make_planner, planner_names
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
@@ -524,10 +525,11 @@ def main() -> None:
         raise SystemExit(str(exc)) from None
     args.victim = args.victim or scenario.victim.kind
     args.seeds = parse_seeds(args.seeds)
-    unknown = [p for p in args.planners if p not in PLANNERS]
+    registered = planner_names()
+    unknown = [p for p in args.planners if p not in registered]
     if unknown:
         raise SystemExit(f"--planners: unknown {', '.join(unknown)} "
-                         f"(registered: {', '.join(PLANNERS)})")
+                         f"(registered: {', '.join(registered)})")
     try:
         args.planner_options = options_by_planner(args.planner_option, args.planners)
     except InputError as exc:
