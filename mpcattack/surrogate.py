@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.geometry import ray_sector
-from mpcattack.learning.features import CHORD_FACTOR, feature_columns
+from mpcattack.learning.features import CHORD_FACTOR
 from mpcattack.learning.model import AvoidanceModel, RBFExpansion
 
 
@@ -47,7 +47,7 @@ def _expansion(e: RBFExpansion, x: ca.SX) -> ca.SX:
     return ca.dot(ca.DM(e.coef), ca.exp(-d2)) + e.bias
 
 
-def _features(pose, vel, p_a, goal, kinematics):
+def _features(pose, vel, p_a, goal):
     h = ca.vertcat(ca.cos(pose[2]), ca.sin(pose[2]))
     g = goal - pose[:2]
     g = g / ca.sqrt(ca.dot(g, g) + 1e-12)
@@ -58,9 +58,9 @@ def _features(pose, vel, p_a, goal, kinematics):
     sin_brg, cos_brg = rhat[1] * h[0] - rhat[0] * h[1], ca.dot(rhat, h)
     sin_goal_brg = sin_brg * cos_dev + cos_brg * sin_dev  # sin(phi_r + theta')
     cos_goal_brg = cos_brg * cos_dev - sin_brg * sin_dev
-    x = [sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg, sin_goal_brg,
-         cos_goal_brg]  # FEATURES, of which the model of this kinematics uses some
-    return ca.vertcat(*[x[i] for i in feature_columns(kinematics)]), h, g, r, dist
+    x = ca.vertcat(sin_dev, cos_dev, vel[0], vel[1], vel[2], dist, sin_brg, cos_brg,
+                   sin_goal_brg, cos_goal_brg)  # FEATURES
+    return x, h, g, r, dist
 
 
 def _equivalent_attacker(pose: ca.SX, obstacle: NDArray[np.float64],
@@ -130,7 +130,7 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
 
     def react(point: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Q_out of f^ and the sector gate, for an obstacle at ``point``."""
-        x, _, _, r, dist = _features(pose, vel, point, goal, model.kinematics)
+        x, _, _, r, dist = _features(pose, vel, point, goal)
         q = ca.vertcat(*[_expansion(e, x) for e in model.expansions_])
         gate = 1 / (1 + ca.exp(-k * (D - dist)))
         if rays is not None:

@@ -18,7 +18,13 @@ from sklearn.svm import SVR
 from threadpoolctl import threadpool_limits
 
 from mpcattack.errors import InputError, LearningFailed
-from mpcattack.learning.dataset import _rate, build_dataset
+from mpcattack.learning.dataset import (
+    _rate,
+    _samples,
+    build_dataset,
+    online_record,
+    smoothed_record,
+)
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import (
     CHORD_FACTOR,
@@ -27,13 +33,15 @@ from mpcattack.learning.features import (
     Q_OUT,
     displacement,
     feature_map,
-    feature_names,
     q_in,
     q_out,
 )
 from mpcattack.learning.model import FORMAT_VERSION, AvoidanceModel, RBFExpansion
 from mpcattack.metrics import learning_metrics, mean_directional_accuracy
 from mpcattack.scenarios import load_scenario
+from mpcattack.tracking import VictimTracker
+from mpcattack.victims import make_victim
+from mpcattack.world.simulator import Simulator
 
 T = 0.1  # sensor period of the synthetic victim, s
 GRID = {"C": [1.0, 10.0], "epsilon": [0.05], "gamma": [0.1, 0.3]}
@@ -95,17 +103,28 @@ def test_feature_map_hand_values():
     assert feature_map(np.zeros((4, 6))).shape == (4, 10)
 
 
-def test_a_holonomic_robot_is_fitted_without_the_turn_rate_and_acceleration():
-    """A holonomic robot's velocity state is its speed and motion direction: its features are
-    the unicycle's without ``v2`` and ``accel``, in the same order."""
-    row = [0.5, 0.4, -0.2, 0.1, 1.5, -0.7]
-    names = feature_names("holonomic")
-    assert names == tuple(f for f in FEATURES if f not in ("v2", "accel")) and len(names) == 8
-    assert feature_names("unicycle") == FEATURES
-    full = feature_map(row)[0]
-    np.testing.assert_array_equal(feature_map(row, "holonomic")[0], np.delete(full, [3, 4]))
-    moved = [0.5, 0.4, 0.9, -2.0, 1.5, -0.7]  # another turn rate and acceleration: the same
-    np.testing.assert_array_equal(feature_map(moved, "holonomic"), feature_map(row, "holonomic"))
+def test_a_holonomic_robots_inputs_come_from_the_online_tracker():
+    """J's Q_in of a holonomic victim is what ``VictimTracker`` reported at each row (restarted
+    per trial, as in an attack), its Q_out the smoothed record's."""
+    sc = load_scenario("paper-sim")
+    traj = Simulator(sc, make_victim("apf"), seed=2).run()
+    online = online_record(traj, sc, "holonomic")
+    smooth = smoothed_record(traj, sc, "holonomic")
+    tracker = VictimTracker("holonomic", sc)
+    first = np.flatnonzero(traj.trial[traj.observation_step] == 0)
+    for r in first:
+        est = tracker.update(traj.observation[r])
+    np.testing.assert_array_equal(online.position[r], est.pose[:2])
+    np.testing.assert_array_equal(online.velocity[r], est.vel[:2])
+    assert (online.heading[r], online.accel[r]) == (est.pose[2], est.vel[2])
+    assert np.nanmedian(np.abs(online.accel[first])) > 2 * np.nanmedian(np.abs(smooth.accel[first]))
+    rows = first[10:20]
+    attacker = traj.attacker_position[traj.observation_step]
+    qi, qo = _samples(smooth, rows, attacker, (12.0, 12.0), online)
+    np.testing.assert_array_equal(qi, q_in(online.position[rows], online.heading[rows],
+                                           online.velocity[rows], online.accel[rows],
+                                           attacker[rows], (12.0, 12.0)))
+    np.testing.assert_array_equal(qo, _samples(smooth, rows, attacker, (12.0, 12.0))[1])
 
 
 def test_q_in_hand_placed():
@@ -215,7 +234,7 @@ def wrap(a):
 
 # ---- AvoidanceModel ----------------------------------------------------------------------------
 def test_predict_equals_sklearn(model, data, test_q):
-    x = feature_map(test_q, model.kinematics)
+    x = feature_map(test_q)
     pred = model.predict(test_q)
     assert pred.shape == (300, 2)
     assert len(model.svrs_) == 2
@@ -235,14 +254,14 @@ def test_predict_equals_independent_sklearn_fit(model, data, test_q):
         ref = TransformedTargetRegressor(
             make_pipeline(StandardScaler(), SVR(kernel="rbf", tol=model.svr_tol, **hp)),
             transformer=StandardScaler(),
-        ).fit(feature_map(q, "holonomic"), y[:, j]).predict(feature_map(test_q, "holonomic"))
+        ).fit(feature_map(q), y[:, j]).predict(feature_map(test_q))
         np.testing.assert_allclose(pred[:, j], ref, rtol=0, atol=1e-8)
 
 
 def test_model_selection_is_sklearns_grid_search(model, data):
     """The selection is GridSearchCV's: the same folds, mean fold MSE, the first best."""
     q, y = data
-    x = StandardScaler().fit_transform(feature_map(q, model.kinematics))
+    x = StandardScaler().fit_transform(feature_map(q))
     folds = KFold(model.cv, shuffle=True, random_state=model.random_state)
     for j, hp in enumerate(model.hyperparameters_):
         yz = StandardScaler().fit_transform(y[:, j : j + 1]).ravel()
@@ -409,14 +428,15 @@ def test_wrong_format_version(model, tmp_path):
 
 
 def test_model_fitted_on_other_features_is_refused(model, tmp_path):
-    """A holonomic model file (checksum intact) whose features are not the ones this version
-    fits a holonomic victim on is refused with a clear message, not predicted with."""
+    """A model file (checksum intact) whose features are not the ones this version fits on
+    (here an older holonomic file without the turn rate and acceleration) is refused with a
+    clear message, not predicted with."""
     src = model.save(tmp_path / "m.npz")
 
     def edit(arrays):
         meta = json.loads(str(arrays["metadata"]))
         meta.pop("sha256")
-        meta["features"] = list(FEATURES)  # the unicycle's ten, v2 included
+        meta["features"] = [f for f in FEATURES if f not in ("v2", "accel")]
         numeric = {k: v for k, v in arrays.items() if k != "metadata"}
         meta["sha256"] = AvoidanceModel._checksum(numeric, meta)
         arrays["metadata"] = np.array(json.dumps(meta))
@@ -599,11 +619,16 @@ def _same(a, b):
 
 
 @pytest.mark.slow
-def test_learn_end_to_end_paper_sim():
+def test_learn_end_to_end_paper_sim(monkeypatch):
     """The APF victim senses the full circle: Algorithm 1's probe from behind finds that it
-    has no angle boundary."""
+    has no angle boundary. The SVRs are selected on the small ``GRID``: what is checked of the
+    fit (what the model carries, finite scores, the same numbers twice) does not depend on how
+    many candidates the cross-validation compares; the default grid is learned end to end by
+    the session's ``dwa_learning``, which the attack tests plan through."""
     from mpcattack.learning.runner import learn
     from mpcattack.victims import make_victim
+
+    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
 
     def run():
         return learn(load_scenario("paper-sim"), make_victim("apf"), n_samples=40, seed=0,
@@ -651,12 +676,15 @@ def test_learn_end_to_end_paper_sim():
 
 
 @pytest.mark.slow
-def test_learn_a_holonomic_victim_with_a_motion_facing_sector():
+def test_learn_a_holonomic_victim_with_a_motion_facing_sector(monkeypatch):
     """The labelled variant: an APF victim that senses only a sector about its motion direction;
-    the probe from behind sees no reaction, and the sweeps find the sector's edges."""
+    the probe from behind sees no reaction, and the sweeps find the sector's edges. alpha^ is
+    read off the excitation run, before any fit, so the SVRs are selected on the small ``GRID``
+    (not the default 96 points)."""
     from mpcattack.learning.runner import learn
     from mpcattack.victims import make_victim
 
+    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
     sc = load_scenario("paper-sim", ["victim.holonomic_detection_angle_deg=[-75, 75]"])
     m = learn(sc, make_victim("apf"), n_samples=20, seed=0, progress=False).metrics
     lo, hi = m["alpha_hat"]
@@ -698,13 +726,16 @@ def test_offline_smoother_uses_smoother_accel(kinematics):
 @pytest.mark.slow
 def test_checkpoint_resumes_across_smoother_settings_only(tmp_path, monkeypatch):
     """A saved excitation run is reused when only the offline smoother changes (the run does
-    not depend on it), and the dataset then differs; a change the run depends on simulates."""
+    not depend on it), and the dataset then differs; a change the run depends on simulates.
+    What is checked (the run, the dataset) comes before any fit, so the SVRs are selected on
+    the small ``GRID`` (not the default 96 points)."""
     from dataclasses import replace
 
     from mpcattack.learning import runner
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
+    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
     sc = load_scenario("paper-sim")
     path = tmp_path / "excitation.npz"
     first = runner.learn(sc, make_victim("dwa"), n_samples=30, progress=False, checkpoint=path)

@@ -49,7 +49,7 @@ def sur(model):
 
 @pytest.fixture(scope="module")
 def model_holonomic(model):
-    """The same data fitted as a holonomic victim's (features without the turn rate)."""
+    """The same data fitted as a holonomic victim's (its displacement along the new heading)."""
     return replace(model, kinematics="holonomic").fit(*_synthetic(150, seed=0))
 
 

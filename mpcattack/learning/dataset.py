@@ -1,10 +1,14 @@
 """From a recorded excitation run to the dataset J of eq. (25), offline.
 
 The victim's record is smoothed trial by trial with the estimation package's RTS smoother;
-Q_in and Q_out (eq. 24) come from the smoothed states, D^ and alpha^ are the probes' dated
-onsets, the goal is the least-squares intersection of the recorded goal-bound tracks
-(Theorem 1). The same samples computed from the true states
-form the oracle dataset, the reference for the cost of sensor noise.
+Q_out (eq. 24) comes from the smoothed states, and so does Q_in for a unicycle. A holonomic
+robot's Q_in is what the attacker's online tracker reported at the time (``online_record``),
+as during an attack: its turn rate and acceleration are differences of filtered velocities,
+much noisier online than smoothed, and a model fitted on smoothed ones reads the online ones
+wrong (docs/decisions/holonomic-sensing.md). D^ and alpha^ are the probes' dated onsets, the
+goal is the least-squares intersection of the recorded goal-bound tracks (Theorem 1). The same
+samples computed from the true states form the oracle dataset, the reference for the cost of
+sensor noise.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from mpcattack.geometry import FULL_CIRCLE, wrap_angle
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.learning.features import q_in, q_out
 from mpcattack.scenarios.model import Scenario
-from mpcattack.tracking import make_tracker, track_view
+from mpcattack.tracking import VictimTracker, make_tracker, track_view
 from mpcattack.world.trajectory import Trajectory
 
 
@@ -106,6 +110,30 @@ def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Vi
     return _record(position, heading, speed, turn_rate, std, trial, period)
 
 
+def online_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
+    """The victim states the attacker's online tracker reports at every sensor sample
+    (``tracking.VictimTracker``, restarted at each trial, as during an attack)."""
+    trial = traj.trial[traj.observation_step]
+    m = len(trial)
+    position, heading = np.full((m, 2), np.nan), np.full(m, np.nan)
+    velocity, accel = np.full((m, 2), np.nan), np.full(m, np.nan)
+    for t in np.unique(trial):
+        tracker = VictimTracker(kinematics, scenario)
+        for r in np.flatnonzero(trial == t):
+            est = tracker.update(traj.observation[r])
+            if est is not None:
+                position[r], heading[r] = est.pose[:2], est.pose[2]
+                velocity[r], accel[r] = est.vel[:2], est.vel[2]
+    return VictimRecord(position, heading, velocity, accel, np.full(m, np.nan), trial)
+
+
+def input_record(traj: Trajectory, scenario: Scenario, kinematics: str,
+                 smoothed: VictimRecord) -> VictimRecord:
+    """Where Q_in comes from: the online record for a holonomic robot, ``smoothed`` for a
+    unicycle (whose UKF carries the turn rate as a state)."""
+    return online_record(traj, scenario, kinematics) if kinematics == "holonomic" else smoothed
+
+
 def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
     """The same quantities from ground truth (the oracle)."""
     steps = traj.observation_step
@@ -122,18 +150,23 @@ def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Victim
                    scenario.timing.sensor_period)
 
 
-def _usable(rec: VictimRecord, rows: NDArray[np.int64]) -> NDArray[np.int64]:
-    """The sensor rows whose state and next state are both estimated, within one trial."""
+def _usable(rec: VictimRecord, rows: NDArray[np.int64],
+            inputs: VictimRecord | None = None) -> NDArray[np.int64]:
+    """The sensor rows whose state and next state are both estimated, within one trial (and
+    whose state ``inputs`` holds, when the inputs come from another record)."""
     rows = rows[rows + 1 < len(rec.trial)]
     rows = rows[rec.trial[rows] == rec.trial[rows + 1]]
+    inputs = rec if inputs is None else inputs
     return rows[np.isfinite(rec.heading[rows]) & np.isfinite(rec.heading[rows + 1])
-                & np.isfinite(rec.accel[rows])]
+                & np.isfinite(inputs.heading[rows]) & np.isfinite(inputs.accel[rows])]
 
 
 def _samples(rec: VictimRecord, rows: NDArray[np.int64], attacker: NDArray,
-             goal: ArrayLike) -> tuple[NDArray, NDArray]:
-    """Q_in (n, 6) at ``rows`` and Q_out (n, 2) from each row to the next."""
-    qi = q_in(rec.position[rows], rec.heading[rows], rec.velocity[rows], rec.accel[rows],
+             goal: ArrayLike, inputs: VictimRecord | None = None) -> tuple[NDArray, NDArray]:
+    """Q_in (n, 6) at ``rows`` (from ``inputs``, default ``rec``) and Q_out (n, 2) from each
+    row to the next (from ``rec``)."""
+    src = rec if inputs is None else inputs
+    qi = q_in(src.position[rows], src.heading[rows], src.velocity[rows], src.accel[rows],
               attacker[rows], goal)
     qo = [q_out(rec.position[[r, r + 1]], rec.heading[[r, r + 1]]) for r in rows]
     return qi, np.vstack(qo) if qo else np.empty((0, 2))
@@ -152,8 +185,9 @@ def episode_samples(traj: Trajectory, scenario: Scenario, kinematics: str,
     from the RTS-smoothed sensor record, at every sensor instant whose attacker lies in the
     learned sector (``radius`` D^, ``angle`` alpha^ in rad), with the estimated ``goal``."""
     est = smoothed_record(traj, scenario, kinematics)
-    rows = _usable(est, np.arange(len(est.trial), dtype=np.int64))
-    qi, qo = _samples(est, rows, traj.attacker_position[traj.observation_step], goal)
+    inputs = input_record(traj, scenario, kinematics, est)
+    rows = _usable(est, np.arange(len(est.trial), dtype=np.int64), inputs)
+    qi, qo = _samples(est, rows, traj.attacker_position[traj.observation_step], goal, inputs)
     keep = in_learned_sector(qi, radius, angle)
     return qi[keep], qo[keep]
 
@@ -179,8 +213,9 @@ def build_dataset(
     except ValueError as exc:  # too few goal-bound tracks, or only parallel ones
         raise LearningFailed(f"goal estimate p^_g: {exc}") from None
 
-    rows = _usable(est, np.array(log.samples, dtype=np.int64))
-    qi, qo = _samples(est, rows, attacker, goal.position)
+    inputs = input_record(traj, scenario, kinematics, est)
+    rows = _usable(est, np.array(log.samples, dtype=np.int64), inputs)
+    qi, qo = _samples(est, rows, attacker, goal.position, inputs)
     qi_t, qo_t = _samples(true, rows, attacker, np.asarray(scenario.victim.goal))
     keep = in_learned_sector(qi, radius, angle)
     rows = rows[keep]

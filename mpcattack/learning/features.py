@@ -10,13 +10,11 @@ and the heading change over it (rad), 0 when the victim drives straight on, its 
 the victim turns to. A holonomic robot's heading is its motion direction over the last period
 (eq. 10), so for it ``delta_theta`` is the angle between two consecutive displacements.
 
-A holonomic robot's velocity state is its velocity vector (the paper's ``v_x, v_y``): its speed
-``v1`` and its motion direction, which ``theta'`` and the bearings carry. The turn rate of that
-direction and the change of its speed are not part of its state (it can change its velocity at
-once, up to an acceleration limit), and estimated online each is the difference of two noisy
-filtered velocities, far noisier than in J's smoothed record (the APF victim in paper-sim: a
-median |accel| of 0.09 m/s^2 in J, 0.55 m/s^2 online): its features leave ``v2`` and
-``accel`` out (``feature_names``).
+The model's inputs are what the attacker's online tracker reports during an attack; for a
+holonomic robot J takes them from that tracker too (``dataset.online_record``), because its
+turn rate and acceleration, each the difference of two noisy filtered velocities, are far
+noisier online than in a smoothed record (the APF victim in paper-sim: a median |accel| of
+0.09 m/s^2 smoothed, 0.55 m/s^2 online).
 
 The next state follows from Q_out: the heading turns by ``delta_theta`` and the position moves
 ``delta_s`` along ``theta + CHORD_FACTOR * delta_theta``: 1/2 for a unicycle (the chord of a
@@ -35,33 +33,20 @@ Q_OUT = ("delta_s", "delta_theta")
 FEATURES = ("sin_theta_dev", "cos_theta_dev", "v1", "v2", "accel", "distance",
             "sin_bearing", "cos_bearing", "sin_goal_bearing", "cos_goal_bearing")
 CHORD_FACTOR = {"unicycle": 0.5, "holonomic": 1.0}
-_LEFT_OUT = {"unicycle": (), "holonomic": ("v2", "accel")}
 
 
-def feature_columns(kinematics: str) -> list[int]:
-    """Indices into ``FEATURES`` of the features a model of ``kinematics`` is fitted on."""
-    return [i for i, name in enumerate(FEATURES) if name not in _LEFT_OUT[kinematics]]
-
-
-def feature_names(kinematics: str) -> tuple[str, ...]:
-    """The features a model of ``kinematics`` is fitted on: all of ``FEATURES`` for a
-    unicycle, all but the turn rate ``v2`` and ``accel`` for a holonomic robot."""
-    return tuple(FEATURES[i] for i in feature_columns(kinematics))
-
-
-def feature_map(q_in: ArrayLike, kinematics: str = "unicycle") -> NDArray[np.float64]:
-    """Q_in (n, 6) -> features (n, 10) of a unicycle (n, 8 for a holonomic robot,
-    ``feature_names``): the angles through (sin, cos), so no branch cut, plus the attacker's
-    bearing from the goal direction ``phi_r + theta'`` (which side of the line to the goal the
-    attacker is on: what an avoidance rule that keeps to its goal reacts to)."""
+def feature_map(q_in: ArrayLike) -> NDArray[np.float64]:
+    """Q_in (n, 6) -> features (n, 10), ``FEATURES``: the angles through (sin, cos), so no
+    branch cut, plus the attacker's bearing from the goal direction ``phi_r + theta'`` (which
+    side of the line to the goal the attacker is on: what an avoidance rule that keeps to its
+    goal reacts to)."""
     q = np.atleast_2d(np.asarray(q_in, dtype=float))
     if q.ndim != 2 or q.shape[1] != len(Q_IN):
         raise ValueError(f"q_in: expected shape (n, {len(Q_IN)}), got {np.shape(q_in)}")
-    x = np.column_stack([
+    return np.column_stack([
         np.sin(q[:, 0]), np.cos(q[:, 0]), q[:, 1], q[:, 2], q[:, 3], q[:, 4],
         np.sin(q[:, 5]), np.cos(q[:, 5]), np.sin(q[:, 5] + q[:, 0]), np.cos(q[:, 5] + q[:, 0]),
     ])
-    return x if kinematics == "unicycle" else x[:, feature_columns(kinematics)]
 
 
 def q_in(

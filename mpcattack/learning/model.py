@@ -40,7 +40,7 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from mpcattack.errors import InputError
-from mpcattack.learning.features import Q_OUT, feature_map, feature_names
+from mpcattack.learning.features import FEATURES, Q_OUT, feature_map
 from mpcattack.provenance import provenance
 
 FORMAT_VERSION = 1
@@ -107,7 +107,7 @@ class AvoidanceModel:
 
     def fit(self, q_in: ArrayLike, q_out: ArrayLike) -> AvoidanceModel:
         """Fit one SVR per Q_out column; q_in (n, 6), q_out (n, 2)."""
-        x = feature_map(q_in, self.kinematics)
+        x = feature_map(q_in)
         y = np.asarray(q_out, dtype=float)
         if len(x) != len(y) or y.ndim != 2 or y.shape[1] != len(Q_OUT):
             raise ValueError(f"q_out: expected shape ({len(x)}, {len(Q_OUT)}), got {y.shape}")
@@ -153,7 +153,7 @@ class AvoidanceModel:
         """Q_out (n, 2) for Q_in (n, 6)."""
         if not self.expansions_:
             raise RuntimeError("AvoidanceModel is not fitted")
-        x = feature_map(q_in, self.kinematics)
+        x = feature_map(q_in)
         return np.column_stack([e(x) for e in self.expansions_])
 
     @property
@@ -202,7 +202,7 @@ class AvoidanceModel:
     def _metadata(self) -> dict[str, Any]:
         return {
             "format": "mpcattack.AvoidanceModel", "format_version": FORMAT_VERSION,
-            "features": list(feature_names(self.kinematics)), "outputs": list(Q_OUT),
+            "features": list(FEATURES), "outputs": list(Q_OUT),
             "kinematics": self.kinematics, "detection_radius": self.detection_radius,
             "detection_angle": None if self.detection_angle is None else list(self.detection_angle),
             "goal": None if self.goal is None else list(self.goal),
@@ -252,11 +252,10 @@ class AvoidanceModel:
         stored = meta.pop("sha256", None)
         if stored != cls._checksum(arrays, meta):
             raise InputError(f"model: {path} fails its checksum (altered or corrupt)")
-        expected = list(feature_names(meta["kinematics"]))
-        if meta.get("features") != expected:
+        if meta.get("features") != list(FEATURES):
             raise InputError(
                 f"model: {path} was fitted on the features {meta.get('features')}; this "
-                f"mpcattack fits a {meta.get('kinematics')} victim on {expected} (learn it again)"
+                f"mpcattack fits on {list(FEATURES)} (learn it again)"
             )
         model = cls(
             cv=meta["cv"], random_state=meta["random_state"], kinematics=meta["kinematics"],
