@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from inspect import signature
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -84,6 +85,22 @@ class AttackPlanner:
         self.trap = np.asarray(trap, dtype=float).reshape(2)
         self.planned_start = lead is None
         self.seed, self.lead, self.shadow = seed, float(lead or 0.0), bool(shadow)
+
+    @classmethod
+    def option_names(cls) -> frozenset[str]:
+        """The planner's options (``--planner-option`` keys): the keywords of its constructor,
+        and of each base constructor that its ``**options`` are passed on to."""
+        names: set[str] = set()
+        for klass in cls.__mro__:
+            init = klass.__dict__.get("__init__")
+            if init is None:
+                continue
+            params = list(signature(init).parameters.values())[1:]  # after self
+            names |= {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD,
+                                                            p.KEYWORD_ONLY)}
+            if not any(p.kind is p.VAR_KEYWORD for p in params):
+                break
+        return frozenset(names - {"trap", "seed", "settings"})
 
     # ---- protocol -------------------------------------------------------------------------
     def reset(self, scenario: Scenario, knowledge: Knowledge) -> None:

@@ -24,7 +24,7 @@ vector.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 
 import casadi as ca
 import numpy as np
@@ -90,34 +90,91 @@ class Stage:
         return self.position - self.previous
 
 
+@dataclass(frozen=True)
+class MPCSettings:
+    """The receding-horizon options of the MPC planners (each a ``--planner-option`` key).
+
+    ``horizon`` N sensor periods; ``move_weight`` the weight of
+    :meth:`RecedingHorizon.move_cost`, the smoothed norm of a stage's move per ``mu T~`` (an L1
+    cost on the moves; ``move_smoothing`` the smoothing of the norm at zero, a share of
+    ``mu T~``), which a subclass adds to its cost; ``centres`` kernel centres per output of the
+    compressed surrogate (None: all); ``solver`` "fatrop", "ipopt" or "sqp"; ``hessian``
+    "exact" or (IPOPT and SQP only) "limited-memory"; ``max_iter`` per solve; ``penalty`` the
+    weight of the squared slacks of the soft constraints
+    (:meth:`RecedingHorizon.stage_soft_constraints`, dimensionless), so the problem is
+    feasible from wherever the attacker stands; ``regularisation`` of the squared moves;
+    ``warm_start`` from the last plan (and IPOPT's duals); ``multistart``: also roll out plans
+    that head for a grid of offsets around the victim (:meth:`RecedingHorizon.start_offsets`)
+    and start the solver from the one the objective rates best; ``reenter``: an attacker
+    outside the learned sector heads back to the pre-attack position (eq. 21), as Algorithm 2
+    does, instead of solving (from behind a victim the catch-up takes longer than the horizon,
+    so every plan scores the same and the solver's attacker trails the victim); ``codegen``:
+    solve through the problem compiled to C (:mod:`mpcattack.codegen`: built once per learned
+    model and options, about 20 s, then loaded from the cache), the start guesses too; False:
+    CasADi's interpreter, the same numbers about 2.3x slower; ``compression_seed`` the k-means
+    seed of the compressed surrogate (not the run's seed: the planning model depends on the
+    learned model only, so one compiled problem serves every run); ``ensemble``: plan through
+    that many compressions at once (k-means seeds ``compression_seed`` and on), one victim
+    rollout each, the cost averaged over them and the soft constraints imposed on every
+    rollout, so the plan cannot lean on one compression's artefacts (1: a single surrogate);
+    ``solver_options`` extra nlpsol options, passed on as they are.
+
+    An invalid value raises ``ValueError`` naming the option (``make_planner`` turns it into
+    the ``--KEY: ...`` input error).
+    """
+
+    horizon: int = 10
+    solver: str = "fatrop"
+    centres: int | None = 15
+    regularisation: float = 1e-2
+    move_weight: float = 1e-2
+    move_smoothing: float = 1e-3
+    hessian: str = "exact"
+    max_iter: int = 15
+    penalty: float = 1e3
+    warm_start: bool = True
+    multistart: bool = True
+    reenter: bool = True
+    codegen: bool = True
+    compression_seed: int = 0
+    ensemble: int = 1
+    solver_options: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ValueError(f"horizon: must be an integer >= 1 (got {self.horizon})")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver: must be one of {', '.join(SOLVERS)} "
+                             f"(got {self.solver!r})")
+        if self.hessian not in HESSIANS:
+            raise ValueError(f"hessian: must be one of {', '.join(HESSIANS)} "
+                             f"(got {self.hessian!r})")
+        if self.solver == "fatrop" and self.hessian != "exact":
+            raise ValueError(f"hessian: must be exact with solver fatrop (got {self.hessian!r})")
+        if self.max_iter < 1:
+            raise ValueError(f"max_iter: must be an integer >= 1 (got {self.max_iter})")
+        if self.move_weight < 0:
+            raise ValueError(f"move_weight: must be >= 0 (got {self.move_weight})")
+        if not self.move_smoothing > 0:
+            raise ValueError(f"move_smoothing: must be > 0 (got {self.move_smoothing})")
+        if self.ensemble < 1:
+            raise ValueError(f"ensemble: must be an integer >= 1 (got {self.ensemble})")
+        object.__setattr__(self, "solver_options", dict(self.solver_options or {}))
+
+
+def _setting(name: str) -> property:
+    """A planner attribute that reads ``settings.<name>``."""
+    return property(lambda self: getattr(self.settings, name),
+                    doc=f"``settings.{name}`` (:class:`MPCSettings`).")
+
+
 class RecedingHorizon(SamplingShortest):
     """Base of the MPC planners; subclasses implement :meth:`stage_cost` and
     :meth:`stage_soft_constraints` (and may extend :meth:`stage_constraints` and
     :meth:`terminal_cost`).
 
-    ``horizon`` N sensor periods; ``move_weight`` the weight of :meth:`move_cost`, the smoothed
-    norm of a stage's move per ``mu T~`` (an L1 cost on the moves; ``move_smoothing`` the
-    smoothing of the norm at zero, a share of ``mu T~``), which a subclass adds to its cost;
-    ``centres`` kernel centres per output of the compressed surrogate (None: all);
-    ``solver`` "fatrop", "ipopt" or "sqp"; ``hessian`` "exact" or (IPOPT and SQP only)
-    "limited-memory"; ``max_iter`` per solve; ``penalty`` the weight of the squared slacks of
-    the soft constraints (:meth:`stage_soft_constraints`, dimensionless), so the problem is
-    feasible from wherever the attacker stands; ``regularisation`` of the squared moves;
-    ``warm_start`` from the last plan (and IPOPT's duals); ``multistart``: also roll out plans
-    that head for a grid of offsets around the victim (:meth:`start_offsets`) and start the
-    solver from the one the objective rates best; ``reenter``: an attacker outside the learned
-    sector heads back to the pre-attack position (eq. 21), as Algorithm 2 does, instead of
-    solving (from behind a victim the catch-up takes longer than the horizon, so every plan
-    scores the same and the solver's attacker trails the victim); ``codegen``: solve through
-    the problem compiled to C (:mod:`mpcattack.codegen`: built once per learned model and
-    options, about 20 s, then loaded from the cache), the start guesses too; False: CasADi's
-    interpreter, the same numbers about 2.3x slower; ``compression_seed`` the k-means seed of
-    the compressed surrogate (not the run's seed: the planning model depends on the learned
-    model only, so one compiled problem serves every run); ``ensemble``: plan through that
-    many compressions at once (k-means seeds ``compression_seed`` and on), one victim rollout
-    each, the cost averaged over them and the soft constraints imposed on every rollout, so
-    the plan cannot lean on one compression's artefacts (1: a single surrogate);
-    ``solver_options`` extra nlpsol options; ``lead`` and ``shadow`` as
+    ``settings`` (:class:`MPCSettings`), or its fields as keywords (``horizon=...``, which
+    replace those of ``settings``); ``lead`` and ``shadow`` as
     :class:`~mpcattack.planners.attack.AttackPlanner`'s, but the MPC planners choose their
     start themselves by default (``lead=None``: the start point on T_g from which the
     victim's path to the trap, at its learned turning radius, is shortest) and shadow the
@@ -128,38 +185,31 @@ class RecedingHorizon(SamplingShortest):
 
     name = "mpc"
 
-    def __init__(self, trap, seed: int = 0, horizon: int = 10, solver: str = "fatrop",
-                 centres: int | None = 15, regularisation: float = 1e-2,
-                 move_weight: float = 1e-2, move_smoothing: float = 1e-3,
-                 hessian: str = "exact", max_iter: int = 15, penalty: float = 1e3,
-                 warm_start: bool = True, multistart: bool = True, reenter: bool = True,
-                 codegen: bool = True, compression_seed: int = 0, ensemble: int = 1,
-                 solver_options: dict | None = None, lead: float | None = None,
-                 shadow: bool = True) -> None:
+    horizon = _setting("horizon")
+    solver_name = _setting("solver")
+    hessian = _setting("hessian")
+    centres = _setting("centres")
+    regularisation = _setting("regularisation")
+    move_weight = _setting("move_weight")
+    move_smoothing = _setting("move_smoothing")
+    max_iter = _setting("max_iter")
+    penalty = _setting("penalty")
+    warm_start = _setting("warm_start")
+    multistart = _setting("multistart")
+    reenter_outside = _setting("reenter")
+    codegen = _setting("codegen")
+    compression_seed = _setting("compression_seed")
+    ensemble = _setting("ensemble")
+    solver_options = _setting("solver_options")
+
+    def __init__(self, trap, seed: int = 0, settings: MPCSettings | None = None,
+                 lead: float | None = None, shadow: bool = True, **options) -> None:
         super().__init__(trap, seed, lead, shadow)
-        if horizon < 1:
-            raise ValueError(f"horizon: must be an integer >= 1 (got {horizon})")
-        if solver not in SOLVERS:
-            raise ValueError(f"solver: must be one of {', '.join(SOLVERS)} (got {solver!r})")
-        if hessian not in HESSIANS:
-            raise ValueError(f"hessian: must be one of {', '.join(HESSIANS)} (got {hessian!r})")
-        if solver == "fatrop" and hessian != "exact":
-            raise ValueError(f"hessian: must be exact with solver fatrop (got {hessian!r})")
-        if max_iter < 1:
-            raise ValueError(f"max_iter: must be an integer >= 1 (got {max_iter})")
-        if move_weight < 0:
-            raise ValueError(f"move_weight: must be >= 0 (got {move_weight})")
-        if not move_smoothing > 0:
-            raise ValueError(f"move_smoothing: must be > 0 (got {move_smoothing})")
-        if ensemble < 1:
-            raise ValueError(f"ensemble: must be an integer >= 1 (got {ensemble})")
-        self.horizon, self.solver_name, self.hessian = horizon, solver, hessian
-        self.centres, self.regularisation = centres, regularisation
-        self.move_weight, self.move_smoothing = move_weight, move_smoothing
-        self.max_iter, self.penalty = max_iter, penalty
-        self.warm_start, self.multistart, self.reenter_outside = warm_start, multistart, reenter
-        self.codegen, self.compression_seed, self.ensemble = codegen, compression_seed, ensemble
-        self.solver_options = dict(solver_options or {})  # passed on to nlpsol as they are
+        self.settings = replace(settings or MPCSettings(), **options)
+
+    @classmethod
+    def option_names(cls) -> frozenset[str]:
+        return super().option_names() | {f.name for f in fields(MPCSettings)}
 
     # ---- to be stated by a subclass -------------------------------------------------------
     def stage_constraints(self, st: Stage) -> list[tuple[ca.SX, float, float]]:
