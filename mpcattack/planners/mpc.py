@@ -32,9 +32,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.codegen import compiled, compiled_nlpsol
 from mpcattack.geometry import ray_sector
-from mpcattack.planners.attack import Decision
+from mpcattack.planners.attack import AttackPlanner, Decision
 from mpcattack.planners.prediction import Predictor
-from mpcattack.planners.sampling_shortest import SamplingShortest
+from mpcattack.planners.sampling_shortest import SampledDescent
 from mpcattack.protocols import PlannerStats
 
 SOLVERS = ("fatrop", "ipopt", "sqp")
@@ -168,7 +168,7 @@ def _setting(name: str) -> property:
                     doc=f"``settings.{name}`` (:class:`MPCSettings`).")
 
 
-class RecedingHorizon(SamplingShortest):
+class RecedingHorizon(AttackPlanner):
     """Base of the MPC planners; subclasses implement :meth:`stage_cost` and
     :meth:`stage_soft_constraints` (and may extend :meth:`stage_constraints` and
     :meth:`terminal_cost`).
@@ -181,6 +181,8 @@ class RecedingHorizon(SamplingShortest):
     victim before the attack by default, so that the attack begins a short move from eq. (21)
     instead of a walk from the wait spot while the victim drives on
     (docs/decisions/attack-start.md); ``shadow=False`` is Algorithm 2's wait beside p_s.
+    ``fallback`` is Algorithm 2's sampled move (:class:`SampledDescent`), made when a solve
+    fails and no previous plan is left.
     """
 
     name = "mpc"
@@ -276,6 +278,7 @@ class RecedingHorizon(SamplingShortest):
     # ---- building and solving -------------------------------------------------------------
     def on_reset(self) -> None:
         super().on_reset()
+        self.fallback = SampledDescent(self)
         self.plan_predictors = [
             Predictor.compressed(self.model, self.centres, self.compression_seed + m,
                                  codegen=self.codegen, scenario=self.sc)
@@ -477,7 +480,7 @@ class RecedingHorizon(SamplingShortest):
             self._plan = self._shifted()
             return self.velocity_to(d.attacker, self._plan[:, 0])
         self._plan = None
-        return super().attack_move(d)
+        return self.fallback(d)
 
     def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
         """The velocity that executes the plan's first move."""
@@ -488,4 +491,5 @@ class RecedingHorizon(SamplingShortest):
         return float(np.median(self.iterations)) if self.iterations else float("nan")
 
     def stats(self) -> PlannerStats:
-        return replace(super().stats(), iterations_median=self.iterations_median)
+        return replace(super().stats(), no_descent=self.fallback.no_descent,
+                       iterations_median=self.iterations_median)

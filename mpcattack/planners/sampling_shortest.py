@@ -28,29 +28,49 @@ def disc_samples(rng: np.random.Generator, centre: NDArray, radius: float, n: in
     return centre + np.column_stack([r * np.cos(phi), r * np.sin(phi)])
 
 
+class SampledDescent:
+    """Algorithm 2's sampled move (lines 13-20) for ``planner``, held by the planners that make
+    it: ``SamplingShortest`` as its move, the optimisation planners as their fallback when a
+    solve fails. It samples with the planner's seeded generator and checks candidates with
+    the planner's sector, distance and obstacle tests; ``no_descent`` counts its decisions
+    with an empty descent set."""
+
+    def __init__(self, planner: AttackPlanner) -> None:
+        self.planner = planner
+        self.n = planner.sc.attack.n_candidates
+        self.no_descent = 0
+
+    def __call__(self, d: Decision) -> NDArray[np.float64]:
+        p = self.planner
+        if not p.in_sector(d.next_pose, d.attacker):
+            return p.reenter(d)
+        cands = np.vstack([d.attacker, disc_samples(p.rng, d.attacker, p.reach, self.n)])
+        ok = p.admissible(d.next_pose, cands)
+        if not ok.any():
+            return p.reenter(d)
+        cands = cands[ok]
+        poses, _ = p.predictor.step(d.next_pose, d.next_vel, cands)
+        dist = p.trap_distance(poses[:, :2])
+        descent = dist <= p.trap_distance(d.next_pose[:2])[0]
+        if not descent.any():
+            self.no_descent += 1
+            descent[:] = True
+        best = np.flatnonzero(descent)[np.argmin(dist[descent])]
+        return p.velocity_to(d.attacker, cands[best])
+
+
 class SamplingShortest(AttackPlanner):
     name = "sampling-shortest"
 
     def on_reset(self) -> None:
-        self.n = self.sc.attack.n_candidates
-        self.no_descent = 0
+        self.descent = SampledDescent(self)
+
+    @property
+    def no_descent(self) -> int:
+        return self.descent.no_descent
 
     def stats(self) -> PlannerStats:
         return replace(super().stats(), no_descent=self.no_descent)
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
-        if not self.in_sector(d.next_pose, d.attacker):
-            return self.reenter(d)
-        cands = np.vstack([d.attacker, disc_samples(self.rng, d.attacker, self.reach, self.n)])
-        ok = self.admissible(d.next_pose, cands)
-        if not ok.any():
-            return self.reenter(d)
-        cands = cands[ok]
-        poses, _ = self.predictor.step(d.next_pose, d.next_vel, cands)
-        dist = self.trap_distance(poses[:, :2])
-        descent = dist <= self.trap_distance(d.next_pose[:2])[0]
-        if not descent.any():
-            self.no_descent += 1
-            descent[:] = True
-        best = np.flatnonzero(descent)[np.argmin(dist[descent])]
-        return self.velocity_to(d.attacker, cands[best])
+        return self.descent(d)

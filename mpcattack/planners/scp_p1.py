@@ -27,14 +27,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import ray_sector
-from mpcattack.planners.attack import Decision
+from mpcattack.planners.attack import AttackPlanner, Decision
 from mpcattack.planners.mpc import SECTOR_MARGIN
 from mpcattack.planners.prediction import Predictor
-from mpcattack.planners.sampling_shortest import SamplingShortest
+from mpcattack.planners.sampling_shortest import SampledDescent
 from mpcattack.protocols import PlannerStats
 
 
-class SCPP1(SamplingShortest):
+class SCPP1(AttackPlanner):
     name = "scp-p1"
 
     def __init__(self, trap, seed: int = 0, horizon: int = 10, iterations: int = 2,
@@ -47,6 +47,7 @@ class SCPP1(SamplingShortest):
 
     def on_reset(self) -> None:
         super().on_reset()
+        self.fallback = SampledDescent(self)  # Algorithm 2's move when no subproblem solved
         self.plan_predictor = Predictor.compressed(self.model, self.centres, scenario=self.sc)
         step = self.plan_predictor.surrogate.step
         s, p = ca.SX.sym("s", 6), ca.SX.sym("p", 2)
@@ -139,7 +140,7 @@ class SCPP1(SamplingShortest):
         if done == 0:
             self.solver_failures += 1
             self._plan = None
-            return super().attack_move(d)
+            return self.fallback(d)
         self._plan = plan
         return self.velocity_to(d.attacker, plan[:, 0])
 
@@ -148,4 +149,5 @@ class SCPP1(SamplingShortest):
         return float(np.median(self.iterations)) if self.iterations else float("nan")
 
     def stats(self) -> PlannerStats:
-        return replace(super().stats(), iterations_median=self.iterations_median)
+        return replace(super().stats(), no_descent=self.fallback.no_descent,
+                       iterations_median=self.iterations_median)
