@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -156,6 +157,31 @@ def theorem2_warning(trap: ArrayLike, scenario: Scenario, kinematics: str,
             f"(r_min = victim.max_speed / victim.max_yaw_rate = {r_min:.3g} {unit}); Theorem 2 "
             "covers a trap outside that wedge, or inside it no farther from victim.goal than "
             "victim.start and outside both r_min circles")
+
+
+def parse_seeds(tokens: list[str], field: str = "--seeds") -> list[int]:
+    """``["0-4", "7,9"]`` -> ``[0, 1, 2, 3, 4, 7, 9]`` (sorted, without repeats): the seeds of
+    a study; ``field`` names them in errors."""
+    seeds: set[int] = set()
+    for token in ",".join(tokens).split(","):
+        token = token.strip()
+        if not token:
+            continue
+        m = re.fullmatch(r"(\d+)-(\d+)", token)
+        try:
+            if m:
+                lo, hi = int(m[1]), int(m[2])
+                if hi < lo:
+                    raise ValueError
+                seeds.update(range(lo, hi + 1))
+            else:
+                seeds.add(int(token))
+        except ValueError:
+            raise InputError(f"{field}: expected N, A-B or lists of them (got {token!r})") \
+                from None
+    if not seeds or min(seeds) < 0:
+        raise InputError(f"{field}: need at least one seed >= 0")
+    return sorted(seeds)
 
 
 def parse_planner_options(pairs: list[str], field: str = "--planner-option") -> dict:

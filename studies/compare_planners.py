@@ -27,7 +27,6 @@ import argparse
 import hashlib
 import itertools
 import json
-import re
 import sys
 import time
 from pathlib import Path
@@ -37,6 +36,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from mpcattack.experiment import ORACLE_LABEL as ORACLE  # a planner on the true victim
+from mpcattack.experiment import parse_seeds
 
 # The paper's numbers (DESIGN.md section 5), keyed by (scenario, victim, planner, trap), in the
 # scenario's length unit; "horizon" is the paper's step count of the attack.
@@ -67,30 +67,6 @@ PAIRED = ["horizon", "path_length", "path_ratio", "active_steps", "active_ratio"
 
 
 # ---- command line ---------------------------------------------------------------------------
-def parse_seeds(tokens: list[str]) -> list[int]:
-    """``["0-4", "7,9"]`` -> ``[0, 1, 2, 3, 4, 7, 9]`` (sorted, without repeats)."""
-    seeds: set[int] = set()
-    for token in ",".join(tokens).split(","):
-        token = token.strip()
-        if not token:
-            continue
-        m = re.fullmatch(r"(\d+)-(\d+)", token)
-        try:
-            if m:
-                lo, hi = int(m[1]), int(m[2])
-                if hi < lo:
-                    raise ValueError
-                seeds.update(range(lo, hi + 1))
-            else:
-                seeds.add(int(token))
-        except ValueError:
-            raise SystemExit(f"--seeds: expected N, A-B or lists of them (got {token!r})") \
-                from None
-    if not seeds or min(seeds) < 0:
-        raise SystemExit("--seeds: need at least one seed >= 0")
-    return sorted(seeds)
-
-
 def trap_key(trap) -> tuple[float, float]:
     return (float(trap[0]), float(trap[1]))
 
@@ -524,7 +500,10 @@ def main() -> None:
     except InputError as exc:
         raise SystemExit(str(exc)) from None
     args.victim = args.victim or scenario.victim.kind
-    args.seeds = parse_seeds(args.seeds)
+    try:
+        args.seeds = parse_seeds(args.seeds)
+    except InputError as exc:
+        raise SystemExit(str(exc)) from None
     registered = planner_names()
     unknown = [p for p in args.planners if p not in registered]
     if unknown:

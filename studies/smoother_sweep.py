@@ -18,9 +18,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from compare_planners import parse_seeds  # this folder's sibling study
 from joblib import Parallel, delayed
 from tqdm import tqdm
+
+from mpcattack.errors import InputError
+from mpcattack.experiment import parse_seeds
 
 
 def run_one(scenario: str, victim: str, seed: int, accel: float, out: Path) -> dict:
@@ -57,7 +59,10 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
     ap.add_argument("--out", type=Path, default=Path("runs/smoother"))
     args = ap.parse_args()
-    args.seeds = parse_seeds(args.seeds)
+    try:
+        args.seeds = parse_seeds(args.seeds)
+    except InputError as exc:
+        raise SystemExit(str(exc)) from None
     if any(not a > 0 for a in args.accels):
         raise SystemExit(f"--accels: must be > 0 (got {args.accels})")
     args.out.mkdir(parents=True, exist_ok=True)
