@@ -1,5 +1,5 @@
 """Helpers shared by the CLI test files: what a bad-input call must look like, a real process
-run, a quick stand-in model, a row of a markdown table."""
+run (or several side by side), a quick stand-in model, a row of a markdown table."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+from parallel import in_threads
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,6 +35,14 @@ def run_cli(args: list[str], cwd: Path, timeout: float = 120,
                                                         os.environ.get("PYTHONPATH", "")])}
     return subprocess.run([*prefix, sys.executable, "-m", "mpcattack", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)
+
+
+def run_clis(calls: dict[str, tuple[list[str], Path]]) -> dict[str, subprocess.CompletedProcess]:
+    """``run_cli(args, cwd)`` of each named call, as many at once as there are cores
+    (``parallel.in_threads``): each is still a process of its own, and most of its 2 s is the
+    interpreter's start-up and imports, which a second core halves."""
+    names = list(calls)
+    return dict(zip(names, in_threads(lambda name: run_cli(*calls[name]), names), strict=True))
 
 
 def unprivileged() -> tuple[str, ...] | None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_checks import check_error, check_provenance, run_cli, tiny_model
+from cli_checks import check_error, check_provenance, run_cli, run_clis, tiny_model
 
 from mpcattack.cli import _planner_options, build_parser, join_coordinates, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
@@ -184,12 +184,23 @@ SUBPROCESS = ("unknown_planner", "no_model_no_learn", "trap_is_goal", "trap_out_
               "model_byte_flipped", "oracle_sibling_missing")
 
 
+@pytest.fixture(scope="module")
+def bad_input_processes(tmp_path_factory):
+    """Each SUBPROCESS case as ``python -m mpcattack attack ...`` in a real process and a
+    folder of its own, the processes side by side (``cli_checks.run_clis``): case -> (the
+    finished process, its folder)."""
+    folders = {case: tmp_path_factory.mktemp(case) for case in SUBPROCESS}
+    calls = {case: (["attack", *BAD[case][0](folder), "--out", str(folder / "out")], folder)
+             for case, folder in folders.items()}
+    return {case: (proc, folders[case]) for case, proc in run_clis(calls).items()}
+
+
+@pytest.mark.slow  # six interpreters started, about 2.5 s of CPU each
 @pytest.mark.parametrize("case", SUBPROCESS)
-def test_bad_input_subprocess(case, tmp_path):
-    make_args, expected = BAD[case]
-    proc = run_cli(["attack", *make_args(tmp_path), "--out", str(tmp_path / "out")], tmp_path)
-    check_error(proc.returncode, proc.stdout, proc.stderr, expected)
-    assert not (tmp_path / "out").exists()
+def test_bad_input_subprocess(case, bad_input_processes):
+    proc, folder = bad_input_processes[case]
+    check_error(proc.returncode, proc.stdout, proc.stderr, BAD[case][1])
+    assert not (folder / "out").exists()
 
 
 def test_damaged_model_files_are_input_errors(tmp_path):

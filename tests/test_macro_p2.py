@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pytest
+from parallel import in_processes
 
 from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.geometry import dubins_length
@@ -36,17 +39,26 @@ def test_dubins_length_is_frame_independent_and_takes_the_other_turn_inside_the_
     assert np.isfinite(inside) and inside > np.pi
 
 
+def _run(model, seed):
+    """One closed-loop macro-p2 run against the DWA victim (a worker process's job), planned
+    through CasADi's interpreter (``codegen=False``): the counts and constraints checked below
+    do not depend on the compiled path, which test_codegen.py shows plans exactly as the
+    interpreted one."""
+    result = run_attack(load_scenario("paper-sim"), make_victim("dwa"), "macro-p2",
+                        knowledge_from(model), (5.0, 12.0), seed=seed,
+                        planner_options={"codegen": False})
+    return result.metrics, result.trajectory
+
+
 @pytest.mark.slow
 def test_macro_p2_counts_its_active_steps_exactly_and_keeps_p2s_constraints(dwa_learning):
+    """20 seeded closed-loop runs (so slow), one per core at a time (``parallel.in_processes``:
+    the runs are independent)."""
     sc = load_scenario("paper-sim")
     mu, eta1, eta2 = (sc.attacker.max_speed, sc.attacker.safety_distance,
                       sc.attacker.safety_distance_max)
-    model = dwa_learning.model
     outcomes = []
-    for seed in range(20):
-        result = run_attack(sc, make_victim("dwa"), "macro-p2", knowledge_from(model),
-                            (5.0, 12.0), seed=seed)
-        m, traj = result.metrics, result.trajectory
+    for m, traj in in_processes(partial(_run, dwa_learning.model), range(20)):
         a_s = m["attack_start"]
         assert a_s is not None
         moves = traj.attacker_velocity[a_s:]

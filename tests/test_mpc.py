@@ -19,6 +19,12 @@ TRAP = (5.0, 12.0)
 
 
 def planner(dwa_learning, name="mpc-p1", **options):
+    """A planner reset on paper-sim with the session's learned model. The MPC planners solve
+    through CasADi's interpreter (``codegen=False``) unless ``codegen`` is given: what these
+    tests check does not depend on the compiled path, and test_codegen.py shows that a
+    compiled problem plans exactly as the interpreted one (same moves, iterations, plans)."""
+    if name.startswith("mpc-"):
+        options.setdefault("codegen", False)
     p = make_planner(name, TRAP, seed=0, **options)
     p.reset(SC, knowledge_from(dwa_learning.model))
     return p
@@ -131,7 +137,7 @@ def test_linear_victim_optimum_equals_a_hand_posed_convex_problem(dwa_learning, 
 
     N = 6
     p = LinearMPC(TRAP, horizon=N, max_iter=500, centres=None, penalty=1e8, solver=solver,
-                  solver_options=tight)
+                  solver_options=tight, codegen=False)
     p.reset(SC, knowledge_from(dwa_learning.model))
     pose0, vel0 = np.array([8.5, 8.5, np.pi / 4]), np.array([0.6, 0.0, 0.0])
     c, s = np.cos(pose0[2]), np.sin(pose0[2])
@@ -187,7 +193,7 @@ def test_mpc_p2_path_weight_adds_the_predicted_path_length(dwa_learning):
     soft constraint per instant) for mpc-p1's three (band to 0.9 D^ and both rays)."""
     costs, n_soft = {}, {}
     for weight, sector in ((0.0, False), (1.0, True)):
-        p = planner(dwa_learning, "mpc-p2", codegen=False, path_weight=weight, sector=sector)
+        p = planner(dwa_learning, "mpc-p2", path_weight=weight, sector=sector)
         d = decision(p)
         par = p.parameters(d.next_pose, d.next_vel, d.attacker)
         plan = p.initial_plan(d)
@@ -214,12 +220,12 @@ def test_ensemble_plans_through_the_mean_of_its_members(dwa_learning):
         value = float(p._objective(x0, par)) - p.penalty * float(np.sum(slacks**2))
         return value, states.T
 
-    ens = planner(dwa_learning, ensemble=2, codegen=False)
+    ens = planner(dwa_learning, ensemble=2)
     d = decision(ens)
     par = ens.parameters(d.next_pose, d.next_vel, d.attacker)
     plan = ens.initial_plan(d)
     value, states = objective_and_states(ens, plan, par)
-    singles = [planner(dwa_learning, compression_seed=m, codegen=False) for m in (0, 1)]
+    singles = [planner(dwa_learning, compression_seed=m) for m in (0, 1)]
     results = [objective_and_states(p, plan, par) for p in singles]
     assert value == pytest.approx(np.mean([r[0] for r in results]), rel=1e-12)
     for m, (_, single_states) in enumerate(results):
@@ -241,7 +247,7 @@ def test_move_cost_adds_the_smoothed_norms_of_the_moves(dwa_learning):
     w, smoothing = 0.05, 0.1
     values = {}
     for weight in (0.0, w):
-        p = planner(dwa_learning, codegen=False, move_weight=weight, move_smoothing=smoothing)
+        p = planner(dwa_learning, move_weight=weight, move_smoothing=smoothing)
         d = decision(p)
         par = p.parameters(d.next_pose, d.next_vel, d.attacker)
         plan = p.initial_plan(d)
@@ -278,7 +284,7 @@ def test_mpc_p2_rejects_negative_weights():
 def test_mpc_p2_short_planned_moves_are_executed_as_exactly_zero(dwa_learning):
     """A planned first move shorter than idle_tolerance * mu T~ is an idle step (zero velocity,
     counted); one just longer is executed as planned."""
-    p = planner(dwa_learning, "mpc-p2", codegen=False, idle_tolerance=0.5)
+    p = planner(dwa_learning, "mpc-p2", idle_tolerance=0.5)
     d = decision(p)
     plan = np.tile(d.attacker[:, None], (1, p.horizon))
     for share, idle in ((0.499, True), (0.501, False)):

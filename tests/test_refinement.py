@@ -23,6 +23,10 @@ from mpcattack.victims import make_victim
 TRAP = (-10.0, 15.0)
 GRID = {"C": [10.0], "epsilon": [0.05], "gamma": [0.03]}  # one point: the refits stay quick
 GRID_POINT = {k: v[0] for k, v in GRID.items()}
+# the episode to TRAP escapes (outcome max_steps): cut at 60 s instead of paper-sim's 300 s, it
+# is the same run's first 600 steps, still a failed episode with about 450 samples, well over
+# the episode budget of 100 that is kept
+EPISODE_STEPS = "timing.max_steps=600"
 
 
 def _episode_samples_of(result):
@@ -51,7 +55,10 @@ def test_episode_samples_of_the_excitation_run_hold_J(dwa_learning):
 
 @pytest.mark.slow
 def test_refine_refits_on_J_plus_the_episode_and_resumes(dwa_learning, tmp_path, monkeypatch):
-    sc, data, base = load_scenario("paper-sim"), dwa_learning.dataset, dwa_learning.model
+    """The episode is cut at 600 steps (``EPISODE_STEPS``): what is checked (samples built and
+    kept, the refit on J plus them, the resume) does not depend on how long it ran."""
+    sc, data, base = (load_scenario("paper-sim", [EPISODE_STEPS]), dwa_learning.dataset,
+                      dwa_learning.model)
     ckpt = tmp_path / "episodes.npz"
     args = (base, data.q_in, data.q_out, sc, make_victim("dwa"), "sampling-shortest", [TRAP])
     first = refine(*args, episodes=1, rounds=1, seed=1000, progress=False, checkpoint=ckpt,
@@ -131,11 +138,13 @@ def test_refine_needs_the_excitation_record(dwa_learning, tmp_path, capsys):
 @pytest.mark.slow
 def test_refine_cli_writes_a_model_the_attack_reads(learned_files, dwa_learning, tmp_path,
                                                     capsys, monkeypatch):
+    """The episode is cut at 600 steps (``--set`` ``EPISODE_STEPS``): what is checked (the
+    refined file, its record, the attack reading it) does not depend on how long it ran."""
     monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
     out = tmp_path / "refined.npz"
-    code = main(["refine", "paper-sim", "--model", str(learned_files), "--planner",
-                 "sampling-shortest", "--traps", "-10,15", "--episodes", "1", "--json",
-                 "--out", str(out)])
+    code = main(["refine", "paper-sim", "--set", EPISODE_STEPS, "--model", str(learned_files),
+                 "--planner", "sampling-shortest", "--traps", "-10,15", "--episodes", "1",
+                 "--json", "--out", str(out)])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     result = json.loads(captured.out)

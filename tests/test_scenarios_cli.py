@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_checks import check_error, run_cli
+from cli_checks import check_error, run_clis
 
 from mpcattack.cli import main
 from mpcattack.errors import InputError
@@ -231,11 +231,22 @@ def test_bad_input_in_process(case, tmp_path, capsys):
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
+@pytest.fixture(scope="module")
+def bad_input_processes(tmp_path_factory):
+    """Every BAD case as ``python -m mpcattack simulate ...`` in a real process and a folder of
+    its own, the processes side by side (``cli_checks.run_clis``)."""
+    calls = {}
+    for case, (make_args, _) in BAD.items():
+        folder = tmp_path_factory.mktemp(case)
+        calls[case] = (["simulate", *make_args(folder), "--out", str(folder / "out")], folder)
+    return run_clis(calls)
+
+
+@pytest.mark.slow  # 16 interpreters started, about 2.5 s of CPU each
 @pytest.mark.parametrize("case", list(BAD))
-def test_bad_input_subprocess(case, tmp_path):
-    make_args, expected = BAD[case]
-    proc = run_cli(["simulate", *make_args(tmp_path), "--out", str(tmp_path / "out")], tmp_path)
-    check_error(proc.returncode, proc.stdout, proc.stderr, expected)
+def test_bad_input_subprocess(case, bad_input_processes):
+    proc = bad_input_processes[case]
+    check_error(proc.returncode, proc.stdout, proc.stderr, BAD[case][1])
 
 
 def test_bad_cli_option_is_one_line(capsys):
