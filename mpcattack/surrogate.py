@@ -128,9 +128,10 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
     pose, vel, p_a = ca.SX.sym("pose", 3), ca.SX.sym("vel", 3), ca.SX.sym("p_a", 2)
     k = sharpness / D
 
-    def react(point: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """Q_out of f^ and the sector gate, for an obstacle at ``point``."""
-        x, _, _, r, dist = _features(pose, vel, point, goal)
+    def react(point: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+        """Q_out of f^ and the sector gate, for an obstacle at ``point``, and the heading and
+        goal unit vectors."""
+        x, h, g, r, dist = _features(pose, vel, point, goal)
         q = ca.vertcat(*[_expansion(e, x) for e in model.expansions_])
         gate = 1 / (1 + ca.exp(-k * (D - dist)))
         if rays is not None:
@@ -140,12 +141,11 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
             inside_hi = ray_hi[0] * r[1] - ray_hi[1] * r[0]  # > 0 right of the upper ray
             inside_lo = ray_lo[0] * r[1] - ray_lo[1] * r[0]  # > 0 left of the lower ray
             gate = gate * 1 / (1 + ca.exp(k * inside_hi)) * 1 / (1 + ca.exp(-k * inside_lo))
-        return q, gate, r
+        return q, gate, r, h, g
 
-    q, gate, _ = react(p_a)
-    h = ca.vertcat(ca.cos(pose[2]), ca.sin(pose[2]))
-    g = goal - pose[:2]
-    g = g / ca.sqrt(ca.dot(g, g) + 1e-12)
+    # h and g are the attacker's feature nodes: one expression graph, so its derivatives (the
+    # NLP's) sum in the same order whatever else is composed
+    q, gate, _, h, g = react(p_a)
     free_turn = ca.atan2(h[0] * g[1] - h[1] * g[0], ca.dot(h, g))  # cut only when facing away
     if model.turn_limit_:
         free_turn = model.turn_limit_ * ca.tanh(free_turn / model.turn_limit_)
@@ -162,15 +162,15 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
     if len(obstacles):
         impacts = []
         for o in obstacles:
-            q_o, gate_o, r_o = react(_equivalent_attacker(pose, o, attacker_radius))
+            q_o, gate_o, r_o, _, _ = react(_equivalent_attacker(pose, o, attacker_radius))
             # the motion without it: f^ with the obstacle moved out to D^ on its bearing, where
             # it leaves the detection area (f^'s own reading of the victim's momentum, not the
             # go-to-goal rule, which would add their difference once per obstacle)
             edge = pose[:2] + r_o * D / ca.sqrt(ca.dot(r_o, r_o) + 1e-12)
             impacts.append((gated(q_o, gate_o), gated(react(edge)[0], gate_o)))
         ds, turn, direction = compose(pose[2], (ds, turn, course), impacts, model.kinematics)
-    else:
-        direction = pose[2] + course
+    else:  # pose[2] + course, added term by term (the same graph, so the same derivatives)
+        direction = pose[2] + chord * gate * q[1] + (1 - gate) * free_turn
     unit = ca.vertcat(ca.cos(direction), ca.sin(direction))
     next_pose = ca.vertcat(pose[:2] + ds * unit, pose[2] + turn)
     next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)
