@@ -41,6 +41,8 @@ LAYERS: list[tuple[str, ...]] = [
     # what runs planners and reports on them
     ("mpcattack.rollout", "mpcattack.report", "mpcattack.plotting",
      "mpcattack.refinement", "mpcattack.experiment"),
+    # studies: many runs, their store and their statistics
+    ("mpcattack.study",),
     # the command line
     ("mpcattack.cli", "mpcattack.__main__"),
 ]

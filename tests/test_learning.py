@@ -765,3 +765,18 @@ def test_too_few_goal_tracks_is_a_learning_failure(dwa_learning):
                                              r"non-parallel tracks, got 1$"):
         build_dataset(traj, replace(log, tracks=log.tracks[:1]), load_scenario("paper-sim"),
                       "unicycle")
+
+
+def test_unscored_learning_fits_the_same_model_without_the_references(dwa_learning):
+    """``score=False`` skips the oracle fit and the out-of-fold scores, not the model: f^ is
+    the scored run's, prediction for prediction, and what Algorithm 1 inferred is reported."""
+    from mpcattack.learning.runner import learn
+
+    res = learn(load_scenario("paper-sim"), make_victim("dwa"), n_samples=60, seed=0,
+                progress=False, score=False)
+    assert res.oracle_model is None
+    assert "mda" not in res.metrics and "oracle" not in res.metrics
+    for key in ("detection_radius_hat", "alpha_hat", "goal_hat", "goal_error", "n_samples"):
+        assert res.metrics[key] == dwa_learning.metrics[key]
+    q = dwa_learning.dataset.q_in
+    np.testing.assert_array_equal(res.model.predict(q), dwa_learning.model.predict(q))

@@ -30,7 +30,8 @@ STEPS_PER_SAMPLE = 400  # the excitation run is cut after this many control step
 @dataclass
 class LearningResult:
     model: AvoidanceModel  # fitted on all estimated samples, scored out-of-fold
-    oracle_model: AvoidanceModel  # the same fit on ground-truth samples (reference, labelled)
+    # the same fit on ground-truth samples (reference, labelled); None when learned unscored
+    oracle_model: AvoidanceModel | None
     dataset: Dataset
     trajectory: Trajectory
     metrics: dict
@@ -82,7 +83,7 @@ def _resume(checkpoint: Path | None, key: dict) -> Trajectory | None:
 def learn(
     scenario: Scenario, victim: Victim, n_samples: int | None = None,
     sigma: float | None = None, seed: int = 0, progress: bool = True,
-    checkpoint: str | Path | None = None, n_jobs: int | None = None,
+    checkpoint: str | Path | None = None, n_jobs: int | None = None, score: bool = True,
 ) -> LearningResult:
     """Algorithm 1 end to end; ``n_samples`` and ``sigma`` override the scenario's values.
 
@@ -91,6 +92,9 @@ def learn(
     simulating again (fitting and scoring are recomputed; they are deterministic). A different
     ``learning.smoother_accel`` reuses the run too: only the offline smoothing depends on it.
     ``n_jobs``: processes for the cross-validated model selections (the same fits, sooner).
+    ``score=False`` fits f^ alone: no oracle model and no out-of-fold scores (one model
+    selection instead of 2 + 2 K, for studies that learn one model per cell and only attack
+    with it); D^, alpha^ and p^_g and their errors are still in the metrics.
     """
     start = time.perf_counter()
     scenario = sensing(scenario, victim.kinematics)
@@ -120,7 +124,7 @@ def learn(
             "seed": seed, "n_samples": int(len(data.q_in)),
             "sensor_sigma": scenario.sensor.noise_sigma}
 
-    def score(q_in, q_out, heading) -> dict:
+    def scores(q_in, q_out, heading) -> dict:
         """Out-of-fold scores: each sample is predicted by a model fitted without its fold."""
         folds = KFold(scenario.learning.score_folds, shuffle=True, random_state=seed)
         pred = np.empty_like(q_out)
@@ -134,7 +138,7 @@ def learn(
     model = _fit(data.q_in, data.q_out, data, scenario, kinematics, seed,
                  {**info, "data": "estimated"}, n_jobs, progress)
     oracle = _fit(data.q_in_true, data.q_out_true, data, scenario, kinematics, seed,
-                  {**info, "data": "oracle (ground truth)"}, n_jobs, progress)
+                  {**info, "data": "oracle (ground truth)"}, n_jobs, progress) if score else None
     v = scenario.victim
     lo, hi = data.detection_angle
     metrics = {
@@ -156,8 +160,9 @@ def learn(
         "goal_hat": [float(x) for x in data.goal],
         "goal_error": float(np.hypot(*(data.goal - np.asarray(v.goal)))),
         "n_tracks": data.n_tracks,
-        **score(data.q_in, data.q_out, data.heading),
-        "oracle": score(data.q_in_true, data.q_out_true, data.heading_true),
+        **(scores(data.q_in, data.q_out, data.heading) if score else {}),
+        **({"oracle": scores(data.q_in_true, data.q_out_true, data.heading_true)} if score
+           else {}),
         "hyperparameters": model.hyperparameters_,
         "seconds": time.perf_counter() - start,
         "provenance": provenance(),
