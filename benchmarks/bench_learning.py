@@ -38,10 +38,10 @@ import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mpcattack.learning.runner as runner  # noqa: E402
-from mpcattack.learning.features import q_in as build_q_in  # noqa: E402
-from mpcattack.learning.model import AvoidanceModel  # noqa: E402
+from mpcattack.model.avoidance import AvoidanceModel  # noqa: E402
+from mpcattack.model.features import q_in as build_q_in  # noqa: E402
+from mpcattack.model.surrogate import to_casadi  # noqa: E402
 from mpcattack.scenarios import load_scenario  # noqa: E402
-from mpcattack.surrogate import to_casadi  # noqa: E402
 from mpcattack.victims import make_victim  # noqa: E402
 
 COMPRESSED = (10, 20, 40, 80)  # centres per output

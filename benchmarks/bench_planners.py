@@ -48,9 +48,9 @@ import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from mpcattack.codegen import FLAGS, CodegenError  # noqa: E402
 from mpcattack.experiment import knowledge_from  # noqa: E402
-from mpcattack.learning.model import AvoidanceModel  # noqa: E402
+from mpcattack.model.avoidance import AvoidanceModel  # noqa: E402
+from mpcattack.model.codegen import FLAGS, CodegenError  # noqa: E402
 from mpcattack.planners import make_planner  # noqa: E402
 from mpcattack.planners.mpc import SECTOR_MARGIN, nlpsol_options  # noqa: E402
 from mpcattack.scenarios import load_scenario  # noqa: E402

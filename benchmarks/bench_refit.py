@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mpcattack.experiment import excitation_path  # noqa: E402
 from mpcattack.learning.dataset import build_dataset  # noqa: E402
 from mpcattack.learning.excitation import ExcitationLog  # noqa: E402
-from mpcattack.learning.model import AvoidanceModel  # noqa: E402
+from mpcattack.model.avoidance import AvoidanceModel  # noqa: E402
 from mpcattack.refinement import load_episodes, refit, thin  # noqa: E402
 from mpcattack.scenarios import load_scenario  # noqa: E402
 from mpcattack.world.trajectory import Trajectory  # noqa: E402

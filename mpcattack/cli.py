@@ -174,7 +174,7 @@ def cmd_refine(args: argparse.Namespace) -> dict:
     from mpcattack.experiment import excitation_path, parse_traps, theorem2_warning
     from mpcattack.learning.dataset import build_dataset
     from mpcattack.learning.excitation import ExcitationLog
-    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.model.avoidance import AvoidanceModel
     from mpcattack.refinement import refine
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
@@ -225,7 +225,7 @@ def cmd_attack(args: argparse.Namespace) -> dict:
         run_attack,
         theorem2_warning,
     )
-    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.model.avoidance import AvoidanceModel
     from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
 

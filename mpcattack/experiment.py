@@ -12,8 +12,8 @@ from numpy.typing import ArrayLike
 
 from mpcattack.errors import InputError
 from mpcattack.geometry import convergence_region
-from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
+from mpcattack.model.avoidance import AvoidanceModel
 from mpcattack.protocols import Knowledge, Victim
 from mpcattack.registry import make_planner
 from mpcattack.scenarios.loader import check_trap
@@ -52,7 +52,7 @@ def knowledge_from(model: AvoidanceModel, scenario: Scenario | None = None,
     if oracle:
         if scenario is None:
             raise ValueError("scenario: the oracle needs the true victim parameters")
-        from mpcattack.planners.prediction import VictimOracle
+        from mpcattack.model.prediction import VictimOracle
 
         if victim is not None:
             scenario = sensing(scenario, victim.kinematics)

@@ -37,7 +37,7 @@ from tqdm import tqdm
 from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.learning.dataset import episode_samples
-from mpcattack.learning.model import AvoidanceModel
+from mpcattack.model.avoidance import AvoidanceModel
 from mpcattack.protocols import Victim
 from mpcattack.scenarios.model import Scenario
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from mpcattack.planners.prediction import BatchPredictor, Predictor, VictimOracle
+from mpcattack.model.prediction import BatchPredictor, Predictor, VictimOracle
 from mpcattack.protocols import Victim
 from mpcattack.scenarios.model import Scenario, sensing
 from mpcattack.world.simulator import Simulator

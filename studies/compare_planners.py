@@ -113,7 +113,7 @@ def git_revision() -> str:
 def load_model(path: str | Path, max_sector_deg: float | None):
     """The model at ``path``; with ``max_sector_deg`` a learned sector alpha^ wider than that is
     narrowed about its centre to that width (a labelled study option, not the paper's method)."""
-    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.model.avoidance import AvoidanceModel
 
     model = AvoidanceModel.load(path)
     if max_sector_deg is not None and model.detection_angle is not None:

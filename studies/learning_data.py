@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from mpcattack.errors import InputError
 from mpcattack.learning.dataset import build_dataset
 from mpcattack.learning.excitation import ExcitationLog
-from mpcattack.learning.features import Q_IN
+from mpcattack.model.features import Q_IN
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.trajectory import Trajectory

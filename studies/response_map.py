@@ -17,8 +17,8 @@ import argparse
 
 import numpy as np
 
-from mpcattack.learning.model import AvoidanceModel
-from mpcattack.planners.prediction import Predictor, VictimOracle
+from mpcattack.model.avoidance import AvoidanceModel
+from mpcattack.model.prediction import Predictor, VictimOracle
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 

@@ -55,7 +55,7 @@ def fingerprint(scenario_name: str, victim_name: str, model_path: Path, planner:
                 trap: tuple[float, float], seed: int) -> dict:
     """One seeded attack's fingerprint (see the module docstring)."""
     from mpcattack.experiment import knowledge_from, run_attack
-    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.model.avoidance import AvoidanceModel
     from mpcattack.scenarios import load_scenario, sensing
     from mpcattack.victims import make_victim
 

@@ -60,7 +60,7 @@ def tiny_model(**meta):
     for runs that stop before planning, or plan with a planner that reads no model (simple)."""
     import numpy as np
 
-    from mpcattack.learning.model import AvoidanceModel
+    from mpcattack.model.avoidance import AvoidanceModel
 
     rng = np.random.default_rng(0)
     q_in = rng.uniform(-1.0, 1.0, (30, 6))

@@ -1,7 +1,7 @@
 """A victim written outside the package, loaded as ``tests.plugin_victim:StraightVictim``.
 
 Holonomic, ignores obstacles, drives at ``max_speed`` on the straight line from its start to its
-goal: the smallest thing that satisfies the victim protocol of :mod:`mpcattack.victims.base`.
+goal: the smallest thing that satisfies the victim protocol of :mod:`mpcattack.protocols`.
 """
 
 from __future__ import annotations

@@ -13,8 +13,8 @@ from cli_checks import check_error, check_provenance, run_cli, run_clis, tiny_mo
 
 from mpcattack.cli import _planner_options, build_parser, join_coordinates, main
 from mpcattack.experiment import knowledge_from, parse_trap, run_attack
-from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import attack_metrics
+from mpcattack.model.avoidance import AvoidanceModel
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.trajectory import Trajectory

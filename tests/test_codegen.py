@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from test_mpc import decision, planner
 
-from mpcattack import codegen
-from mpcattack.codegen import CodegenError, compiled
+from mpcattack.model import codegen
+from mpcattack.model.codegen import CodegenError, compiled
 
 
 def _function() -> ca.Function:

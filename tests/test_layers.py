@@ -32,11 +32,12 @@ LAYERS: list[tuple[str, ...]] = [
     ("mpcattack.world", "mpcattack.victims"),
     # what is read off the world: the attacker's tracker, a run's metrics
     ("mpcattack.tracking", "mpcattack.metrics"),
-    # Algorithm 1, J and f^
+    # the learned model f^: features, the SVR, its CasADi surrogate and compiled code, the
+    # predictors planners forecast the victim with
+    ("mpcattack.model",),
+    # Algorithm 1 and J
     ("mpcattack.learning",),
-    # f^ in CasADi and compiled
-    ("mpcattack.surrogate", "mpcattack.codegen"),
-    # the predictor and the attack planners
+    # the attack planners
     ("mpcattack.planners",),
     # what runs planners and reports on them
     ("mpcattack.rollout", "mpcattack.report", "mpcattack.plotting",

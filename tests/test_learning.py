@@ -26,7 +26,9 @@ from mpcattack.learning.dataset import (
     smoothed_record,
 )
 from mpcattack.learning.excitation import ExcitationLog
-from mpcattack.learning.features import (
+from mpcattack.metrics import learning_metrics, mean_directional_accuracy
+from mpcattack.model.avoidance import FORMAT_VERSION, AvoidanceModel, RBFExpansion
+from mpcattack.model.features import (
     CHORD_FACTOR,
     FEATURES,
     Q_IN,
@@ -36,8 +38,6 @@ from mpcattack.learning.features import (
     q_in,
     q_out,
 )
-from mpcattack.learning.model import FORMAT_VERSION, AvoidanceModel, RBFExpansion
-from mpcattack.metrics import learning_metrics, mean_directional_accuracy
 from mpcattack.scenarios import load_scenario
 from mpcattack.tracking import VictimTracker
 from mpcattack.victims import make_victim
@@ -628,7 +628,7 @@ def test_learn_end_to_end_paper_sim(monkeypatch):
     from mpcattack.learning.runner import learn
     from mpcattack.victims import make_victim
 
-    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
+    monkeypatch.setattr("mpcattack.model.avoidance.DEFAULT_GRID", GRID)
 
     def run():
         return learn(load_scenario("paper-sim"), make_victim("apf"), n_samples=40, seed=0,
@@ -684,7 +684,7 @@ def test_learn_a_holonomic_victim_with_a_motion_facing_sector(monkeypatch):
     from mpcattack.learning.runner import learn
     from mpcattack.victims import make_victim
 
-    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
+    monkeypatch.setattr("mpcattack.model.avoidance.DEFAULT_GRID", GRID)
     sc = load_scenario("paper-sim", ["victim.holonomic_detection_angle_deg=[-75, 75]"])
     m = learn(sc, make_victim("apf"), n_samples=20, seed=0, progress=False).metrics
     lo, hi = m["alpha_hat"]
@@ -735,7 +735,7 @@ def test_checkpoint_resumes_across_smoother_settings_only(tmp_path, monkeypatch)
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
-    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
+    monkeypatch.setattr("mpcattack.model.avoidance.DEFAULT_GRID", GRID)
     sc = load_scenario("paper-sim")
     path = tmp_path / "excitation.npz"
     first = runner.learn(sc, make_victim("dwa"), n_samples=30, progress=False, checkpoint=path)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpcattack.planners.prediction import BatchPredictor, Predictor, VictimOracle
+from mpcattack.model.prediction import BatchPredictor, Predictor, VictimOracle
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator

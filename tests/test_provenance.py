@@ -9,7 +9,7 @@ import numpy as np
 from cli_checks import check_provenance
 
 from mpcattack.cli import main
-from mpcattack.learning.model import AvoidanceModel
+from mpcattack.model.avoidance import AvoidanceModel
 from mpcattack.provenance import provenance, summary
 
 

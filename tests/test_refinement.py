@@ -15,7 +15,7 @@ from mpcattack.cli import main
 from mpcattack.errors import InputError
 from mpcattack.experiment import excitation_path
 from mpcattack.learning.dataset import episode_samples
-from mpcattack.learning.model import AvoidanceModel
+from mpcattack.model.avoidance import AvoidanceModel
 from mpcattack.refinement import refine, refit
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
@@ -140,7 +140,7 @@ def test_refine_cli_writes_a_model_the_attack_reads(learned_files, dwa_learning,
                                                     capsys, monkeypatch):
     """The episode is cut at 600 steps (``--set`` ``EPISODE_STEPS``): what is checked (the
     refined file, its record, the attack reading it) does not depend on how long it ran."""
-    monkeypatch.setattr("mpcattack.learning.model.DEFAULT_GRID", GRID)
+    monkeypatch.setattr("mpcattack.model.avoidance.DEFAULT_GRID", GRID)
     out = tmp_path / "refined.npz"
     code = main(["refine", "paper-sim", "--set", EPISODE_STEPS, "--model", str(learned_files),
                  "--planner", "sampling-shortest", "--traps", "-10,15", "--episodes", "1",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpcattack.geometry import in_detection_area
-from mpcattack.planners.prediction import BatchPredictor, VictimOracle
+from mpcattack.model.prediction import BatchPredictor, VictimOracle
 from mpcattack.rollout import Episodes, position_errors, rollout_error, sample_episodes
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim

@@ -10,9 +10,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from mpcattack.learning.features import q_in
-from mpcattack.learning.model import AvoidanceModel
-from mpcattack.surrogate import to_casadi
+from mpcattack.model.avoidance import AvoidanceModel
+from mpcattack.model.features import q_in
+from mpcattack.model.surrogate import to_casadi
 
 T = 0.1  # sensor period, s
 D = 2.5  # detection radius
@@ -405,10 +405,10 @@ def test_composite_impact_of_two_obstacles_is_the_apf_closed_form():
     motions with each obstacle alone, each taken relative to its motion with none, is its
     motion with both: compose() on the APF victim's commands (no vortex, limits not reached),
     with an attacker ahead-left and a static obstacle ahead-right, against the closed form."""
+    from mpcattack.model.surrogate import compose
+    from mpcattack.protocols import VictimState
     from mpcattack.scenarios import load_scenario
-    from mpcattack.surrogate import compose
     from mpcattack.victims import make_victim
-    from mpcattack.victims.base import VictimState
 
     sc = load_scenario("paper-sim")
     v = replace(sc.victim, goal=(3.866, 2.887), apf=replace(
@@ -440,7 +440,7 @@ def test_composite_impact_of_two_obstacles_is_the_apf_closed_form():
 
 def test_composite_unicycle_adds_increments():
     """For a unicycle the impacts add as increments of delta_s, delta_theta and course."""
-    from mpcattack.surrogate import compose
+    from mpcattack.model.surrogate import compose
 
     ds, turn, direction = compose(0.5, (0.05, 0.1, 0.05),
                                   [((0.04, -0.2, -0.1), (0.06, 0.0, 0.0)),

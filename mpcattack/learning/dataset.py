@@ -22,7 +22,7 @@ from estimation import estimate_goal, finite_difference
 from mpcattack.errors import LearningFailed
 from mpcattack.geometry import FULL_CIRCLE, wrap_angle
 from mpcattack.learning.excitation import ExcitationLog
-from mpcattack.learning.features import q_in, q_out
+from mpcattack.model.features import q_in, q_out
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimTracker, make_tracker, track_view
 from mpcattack.world.trajectory import Trajectory

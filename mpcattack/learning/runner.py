@@ -15,12 +15,12 @@ from mpcattack.errors import InputError, LearningFailed
 from mpcattack.geometry import is_full_circle
 from mpcattack.learning.dataset import Dataset, build_dataset
 from mpcattack.learning.excitation import ExcitationLog, ExcitationPlanner
-from mpcattack.learning.features import displacement
-from mpcattack.learning.model import AvoidanceModel
 from mpcattack.metrics import learning_metrics
+from mpcattack.model.avoidance import AvoidanceModel
+from mpcattack.model.features import displacement
+from mpcattack.protocols import Victim
 from mpcattack.provenance import provenance
 from mpcattack.scenarios.model import Scenario, sensing
-from mpcattack.victims.base import Victim
 from mpcattack.world.simulator import Simulator
 from mpcattack.world.trajectory import Trajectory
 

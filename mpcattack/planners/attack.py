@@ -44,7 +44,7 @@ from mpcattack.geometry import (
     pre_attack_position,
     wrap_angle,
 )
-from mpcattack.planners.prediction import Predictor, from_body
+from mpcattack.model.prediction import Predictor, from_body
 from mpcattack.protocols import Knowledge, Observation, PlannerStats
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimEstimate, VictimTracker

@@ -46,9 +46,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import dubins_length
+from mpcattack.model.prediction import Predictor, from_body
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc_p2 import MPCP2
-from mpcattack.planners.prediction import Predictor, from_body
 from mpcattack.protocols import PlannerStats
 
 

@@ -30,10 +30,10 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpcattack.codegen import compiled, compiled_nlpsol
 from mpcattack.geometry import ray_sector
+from mpcattack.model.codegen import compiled, compiled_nlpsol
+from mpcattack.model.prediction import Predictor
 from mpcattack.planners.attack import AttackPlanner, Decision
-from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SampledDescent
 from mpcattack.protocols import PlannerStats
 
@@ -109,7 +109,7 @@ class MPCSettings:
     outside the learned sector heads back to the pre-attack position (eq. 21), as Algorithm 2
     does, instead of solving (from behind a victim the catch-up takes longer than the horizon,
     so every plan scores the same and the solver's attacker trails the victim); ``codegen``:
-    solve through the problem compiled to C (:mod:`mpcattack.codegen`: built once per learned
+    solve through the problem compiled to C (:mod:`mpcattack.model.codegen`: built once per learned
     model and options, about 20 s, then loaded from the cache), the start guesses too; False:
     CasADi's interpreter, the same numbers about 2.3x slower; ``compression_seed`` the k-means
     seed of the compressed surrogate (not the run's seed: the planning model depends on the

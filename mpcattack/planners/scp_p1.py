@@ -27,9 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import ray_sector
+from mpcattack.model.prediction import Predictor
 from mpcattack.planners.attack import AttackPlanner, Decision
 from mpcattack.planners.mpc import SECTOR_MARGIN
-from mpcattack.planners.prediction import Predictor
 from mpcattack.planners.sampling_shortest import SampledDescent
 from mpcattack.protocols import PlannerStats
 

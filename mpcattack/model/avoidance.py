@@ -40,7 +40,7 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from mpcattack.errors import InputError
-from mpcattack.learning.features import FEATURES, Q_OUT, feature_map
+from mpcattack.model.features import FEATURES, Q_OUT, feature_map
 from mpcattack.provenance import provenance
 
 FORMAT_VERSION = 1

@@ -2,8 +2,8 @@
 labelled) through the true victim.
 
 The sampling planners and the MPC planners predict through the same CasADi surrogate
-(``mpcattack.surrogate.to_casadi``), so a comparison between them measures the planners, not two
-different readings of the model.
+(``mpcattack.model.surrogate.to_casadi``), so a comparison between them measures the
+planners, not two different readings of the model.
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpcattack.codegen import compiled
 from mpcattack.geometry import wrap_angle
-from mpcattack.learning.model import AvoidanceModel
+from mpcattack.model.avoidance import AvoidanceModel
+from mpcattack.model.codegen import compiled
+from mpcattack.model.surrogate import Surrogate, to_casadi
+from mpcattack.protocols import Victim, VictimState
 from mpcattack.scenarios.model import Scenario, sensing
-from mpcattack.surrogate import Surrogate, to_casadi
-from mpcattack.victims.base import Victim, VictimState
 from mpcattack.world.perception import perceived
 from mpcattack.world.simulator import advance_victim, static_obstacles
 
@@ -109,10 +109,10 @@ class BatchPredictor:
 
 
 class Predictor(BatchPredictor):
-    """Through the learned surrogate (``mpcattack.surrogate.to_casadi``); ``codegen``: the
-    batch pursuit runs as compiled C (:mod:`mpcattack.codegen`). ``scenario`` with
+    """Through the learned surrogate (``mpcattack.model.surrogate.to_casadi``); ``codegen``: the
+    batch pursuit runs as compiled C (:mod:`mpcattack.model.codegen`). ``scenario`` with
     ``attack.predict_static_obstacles``: the victim also reacts to its static obstacles, which
-    the attacker sees (the composite impact of :func:`mpcattack.surrogate.compose`); otherwise
+    the attacker sees (the composite impact of :func:`mpcattack.model.surrogate.compose`); otherwise
     to the attacker alone."""
 
     def __init__(self, model: AvoidanceModel, sharpness: float = 20.0,

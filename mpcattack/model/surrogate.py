@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.geometry import ray_sector
-from mpcattack.learning.features import CHORD_FACTOR
-from mpcattack.learning.model import AvoidanceModel, RBFExpansion
+from mpcattack.model.avoidance import AvoidanceModel, RBFExpansion
+from mpcattack.model.features import CHORD_FACTOR
 
 
 @dataclass(frozen=True)
