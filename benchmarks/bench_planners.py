@@ -24,7 +24,7 @@
    compiled problem takes tens of seconds (``build s``); later runs load it from the cache.
 
     python benchmarks/bench_planners.py [--scenario paper-sim] [--victim dwa]
-                                        [--model runs/models/sim-dwa.npz] [--trap 5 12] [--seed 0]
+                                        [--model runs/paper-sim/model.npz] [--trap 5 12] [--seed 0]
 """
 
 from __future__ import annotations
@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-sim", help="preset name or scenario TOML path")
     ap.add_argument("--victim", default="dwa", help="dwa, apf or module:Class")
-    ap.add_argument("--model", default="runs/models/sim-dwa.npz",
+    ap.add_argument("--model", default="runs/paper-sim/model.npz",
                     help="learned model (.npz); learned afresh if the file is missing")
     ap.add_argument("--trap", type=float, nargs=2, default=(5.0, 12.0))
     ap.add_argument("--seed", type=int, default=0)

@@ -1,4 +1,4 @@
-"""Run metrics (DESIGN.md section 6): one implementation used by the CLI, tests and studies."""
+"""Run metrics: one implementation used by the CLI, tests and studies."""
 
 from __future__ import annotations
 
@@ -130,7 +130,7 @@ def attack_metrics(
     traj: Trajectory, scenario: Scenario, trap: ArrayLike, attack_start: int | None,
     plan_ms: ArrayLike = (), solver_failures: int = 0, kinematics: str = "unicycle",
 ) -> dict:
-    """DESIGN.md section 6 for an attack run (keys as ``mpcattack attack --json`` prints them).
+    """The metrics of an attack run (keys as ``mpcattack attack --json`` prints them).
 
     The ideal path uses the true geometry: p_e of Definition 1 for the victim's start, its true
     goal and ``trap``. ``attack_start`` is a_s (control step; None: the attack never started).

@@ -5,7 +5,7 @@ control step (rad/s), the trap's direction and the goal's direction off its head
 positive: to its left), and where the attacker stood: distance and bearing off the heading
 (deg). The goal is the scenario's true goal: this reads the ground truth, after the fact.
 
-    mpcattack attack paper-sim --planner mpc-p1 --model runs/models/sim-dwa.npz --trap 5,12 \\
+    mpcattack attack paper-sim --planner mpc-p1 --model runs/paper-sim/model.npz --trap 5,12 \\
         --seed 0 --out runs/attack-p1-512
     python studies/attack_trace.py runs/attack-p1-512/trajectory.npz --every 4 --periods 140
 """

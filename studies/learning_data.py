@@ -12,7 +12,7 @@ samples from the true states (oracle, labelled):
 * coverage: samples per band of the attacker's bearing off the victim's heading and of its
   distance, beside the learned sector half-angles alpha^.
 
-    python studies/learning_data.py runs/models/sim-dwa-excitation.npz --scenario paper-sim
+    python studies/learning_data.py runs/paper-sim/model-excitation.npz --scenario paper-sim
 """
 
 from __future__ import annotations

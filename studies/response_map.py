@@ -7,7 +7,7 @@ model with its sector gate; ``--centres`` compresses it as mpc-p1 does) and by t
 (``VictimOracle``, the simulator's victim stepped once, labelled oracle). Both start from the
 same exact state, so the difference is the model's error alone, not the tracker's.
 
-    python studies/response_map.py --model runs/models/sim-dwa.npz [--centres 15]
+    python studies/response_map.py --model runs/paper-sim/model.npz [--centres 15]
         [--deviations 60 120 160 175] [--turn-rates 0 0.35]
 """
 
