@@ -211,3 +211,73 @@ def test_scripts_import_the_package_not_each_other(script):
               if isinstance(node, ast.ImportFrom) and node.module and not node.level]
     wrong = sorted({n for n in names if n.split(".")[0] in local})
     assert not wrong, f"{script.name} imports {wrong}"
+
+
+TESTS = sorted((ROOT / "tests").rglob("*.py"))
+# what runs a file's code without importing it as a module of the package
+LOADERS = {"spec_from_file_location", "runpy", "run_path", "run_module"}
+EXECS = {"exec", "compile", "import_module", "__import__"}
+
+
+def script_uses(source: str) -> list[str]:
+    """What in ``source`` imports, loads or execs a ``studies/`` or ``benchmarks/`` script:
+    an import of a script's stem (or of ``studies``, ``benchmarks``); any use of a file loader
+    (``importlib.util.spec_from_file_location``, ``runpy``); an exec, compile or import_module
+    call given a string naming a script or those folders."""
+    stems = {p.stem for p in SCRIPTS} | {"studies", "benchmarks"}
+
+    def names_script(text: str) -> bool:
+        return (text.split(".")[0] in stems or "studies/" in text or "benchmarks/" in text
+                or text.removesuffix(".py") in stems)
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found += [f"import {a.name}" for a in node.names
+                      if a.name.split(".")[0] in stems or a.name in LOADERS]
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            if node.module.split(".")[0] in stems or node.module in LOADERS:
+                found.append(f"from {node.module} import ...")
+            found += [f"from {node.module} import {a.name}" for a in node.names
+                      if a.name in LOADERS]
+        elif isinstance(node, ast.Attribute) and node.attr in LOADERS:
+            found.append(f".{node.attr}")
+        elif isinstance(node, ast.Name) and node.id in LOADERS:
+            found.append(node.id)
+        elif isinstance(node, ast.Call):
+            func = node.func
+            called = func.id if isinstance(func, ast.Name) else getattr(func, "attr", None)
+            if called in EXECS:
+                found += [f"{called}({c.value!r})" for arg in node.args for c in ast.walk(arg)
+                          if isinstance(c, ast.Constant) and isinstance(c.value, str)
+                          and names_script(c.value)]
+    return sorted(set(found))
+
+
+def test_the_script_walk_finds_the_known_ways_in():
+    """The loader conftest.py once had, and the other ways a test could run a script."""
+    old_conftest = (
+        "import importlib.util\n"
+        "def load_study(name):\n"
+        "    spec = importlib.util.spec_from_file_location(name, ROOT / 'studies' / name)\n"
+        "    spec.loader.exec_module(importlib.util.module_from_spec(spec))\n")
+    assert script_uses(old_conftest) == [".spec_from_file_location"]
+    assert script_uses("import attack_trace\nfrom studies.tracker_error import main\n"
+                       "from importlib.util import spec_from_file_location\n") == [
+        "from importlib.util import spec_from_file_location",
+        "from studies.tracker_error import ...", "import attack_trace"]
+    assert script_uses("import runpy\nrunpy.run_path('studies/attack_trace.py')\n") == [
+        ".run_path", "import runpy", "runpy"]
+    assert script_uses("exec(open(ROOT / 'studies' / 'x.py').read())\n"
+                       "importlib.import_module('bench_victims')\n") == [
+        "exec('studies')", "import_module('bench_victims')"]
+    assert script_uses("from mpcattack.study.tracker_error import tracker_errors\n"
+                       "import_module('mpcattack.study.trace')\n") == []
+
+
+@pytest.mark.parametrize("test_file", TESTS, ids=lambda p: str(p.relative_to(ROOT)))
+def test_tests_do_not_import_the_scripts(test_file):
+    """What a test checks lives in the package; the ``studies/`` and ``benchmarks/`` scripts
+    are its command lines, which no test imports, loads from its file or execs."""
+    wrong = script_uses(test_file.read_text())
+    assert not wrong, f"{test_file.relative_to(ROOT)}: {wrong}"

@@ -9,14 +9,13 @@ import json
 import numpy as np
 import pytest
 from cli_checks import check_provenance
-from conftest import load_study
 
 from mpcattack.errors import InputError
+from mpcattack.study import compare as compare_study
+from mpcattack.study import excitation_data as data_study
+from mpcattack.study import trace as trace_study
+from mpcattack.study import tracker_error as tracker_study
 from mpcattack.world.trajectory import Trajectory
-
-trace_study = load_study("attack_trace")
-data_study = load_study("learning_data")
-compare_study = load_study("compare_planners")
 
 
 def _run(poses, attacker) -> Trajectory:
@@ -109,8 +108,6 @@ def test_a_study_run_takes_the_set_overrides_and_records_them(dwa_learning, tmp_
     full = compare_study.run_case(*args[:-1], tmp_path)  # no --set: the preset's 3000 steps
     assert full["scenario_overrides"] == [] and full["steps"] > 40
 
-
-tracker_study = load_study("tracker_error")
 
 
 def _circle_run(speed: float, turn: float, n: int, dt: float = 0.1) -> Trajectory:

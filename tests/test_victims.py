@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import load_study
 
 from mpcattack.errors import InputError
 from mpcattack.geometry import in_detection_area
 from mpcattack.metrics import clearance, path_length
 from mpcattack.scenarios import PRESETS, Obstacle, load_scenario, sensing
+from mpcattack.study.reachability import reachability, settled_command
 from mpcattack.victims import VictimState, make_victim
 from mpcattack.world.simulator import Simulator
 
@@ -276,13 +276,12 @@ def test_plugin_without_protocol_is_rejected(repo_on_path):
 def test_apf_settled_command_is_the_khatib_closed_form():
     """Obstacle dead ahead, goal far ahead, no vortex: the settled command is
     sat(v_max - k_rep (1/rho - 1/D) / rho^2) along the heading, by hand."""
-    study = load_study("apf_reachability")
     sc = load_scenario("paper-sim")
     v = replace(sc.victim, goal=(100.0, 0.0), apf=replace(sc.victim.apf, vortex_gain=0.0))
     victim = make_victim("apf")
     victim.reset(v, sc.timing.control_period)
     for centre in (1.2, 2.0, 2.4):
-        u = study.settled_command(victim, np.zeros(2), 0.0, [centre, 0.0, 0.15], v.max_speed)
+        u = settled_command(victim, np.zeros(2), 0.0, [centre, 0.0, 0.15], v.max_speed)
         rho = centre - 0.15 - v.radius
         k_rep = v.apf.repulsion_gain * v.max_speed * v.detection_radius**3
         ux = v.max_speed - k_rep * (1 / rho - 1 / v.detection_radius) / rho**2
@@ -296,7 +295,6 @@ def test_apf_reachability_counts_the_static_obstacles_the_victim_perceives():
     beside the saturated attraction 0.6 m/s square to psi (region A1); their sum saturated to
     0.6 m/s has a forward share -0.6 R / sqrt(R^2 + 0.6^2). One 1.5 m behind is not perceived,
     and changes nothing."""
-    study = load_study("apf_reachability")
     base = load_scenario("paper-sim")
     base = replace(base, victim=replace(base.victim, apf=replace(base.victim.apf,
                                                                  vortex_gain=0.0)))
@@ -307,7 +305,7 @@ def test_apf_reachability_counts_the_static_obstacles_the_victim_perceives():
 
     def run(*obstacles):
         sc = replace(base, obstacles=tuple(Obstacle(tuple(o), 0.1) for o in obstacles))
-        return study.reachability(sc, make_victim("apf"), trap, n_distance=6, n_bearing=11)
+        return reachability(sc, make_victim("apf"), trap, n_distance=6, n_bearing=11)
 
     free, front, back = run(), run(ahead), run(behind)
     assert (free["statics_seen"], front["statics_seen"], back["statics_seen"]) == (0, 1, 0)
@@ -321,8 +319,8 @@ def test_apf_reachability_counts_the_static_obstacles_the_victim_perceives():
     assert not run([8.5, 8.6])["clear"]  # 0.1 m from the victim: its body overlaps the obstacle
     # the same victim moved 1 m to the right of the line sees the obstacle off its centre line
     sc = replace(base, obstacles=(Obstacle(tuple(ahead), 0.1),))
-    shifted = study.reachability(sc, make_victim("apf"), trap, offset=1.0, n_distance=6,
-                                 n_bearing=11)
+    shifted = reachability(sc, make_victim("apf"), trap, offset=1.0, n_distance=6,
+                           n_bearing=11)
     np.testing.assert_allclose(shifted["at"], [8.5 + np.sin(psi), 8.5 - np.cos(psi)], atol=1e-12)
     assert shifted["statics_seen"] == 1
 
@@ -331,11 +329,10 @@ def test_apf_without_vortex_cannot_be_pushed_toward_a_trap_square_to_its_goal():
     """At p_e (Definition 1, region A1) the trap direction is square to the victim's goal line,
     so the attraction has no share along it, and a perceived attacker (|bearing| <= 75 deg)
     repels with a backward share of cos(bearing) > 0: no settled forward speed is positive."""
-    study = load_study("apf_reachability")
     sc = load_scenario("paper-sim")
     sc = replace(sc, victim=replace(sc.victim, apf=replace(sc.victim.apf, vortex_gain=0.0)))
     for trap in sc.attack.traps:
-        r = study.reachability(sc, make_victim("apf"), np.asarray(trap), n_distance=6, n_bearing=11)
+        r = reachability(sc, make_victim("apf"), np.asarray(trap), n_distance=6, n_bearing=11)
         assert r["goal_off_trap_deg"] == pytest.approx(90.0, abs=1e-9)
         assert r["forward"] <= 1e-12
         assert r["error_deg"] >= 90.0 - 1e-9
