@@ -1,18 +1,12 @@
-"""The measured numbers behind the estimation tests (same setups and seeds as tests/estimation).
+"""The measured numbers behind the estimation tests: the same setups and seeds as tests/estimation
+(the synthetic tracks and the averaged NEES of ``estimation.synthetic``).
 
     python studies/estimation_checks.py
 """
 
-import importlib
-import sys
-from pathlib import Path
-
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "estimation")]  # the tests' own helpers
-
-from estimation import (  # noqa: E402
+from estimation import (
     ConstantVelocityKF,
     UnicycleUKF,
     detect_reaction_onset,
@@ -20,12 +14,23 @@ from estimation import (  # noqa: E402
     finite_difference,
     steady_state_gain,
 )
-
-DT, SIGMA = 0.1, 0.02
+from estimation.synthetic import (
+    DT,
+    GOAL,
+    SIGMA,
+    angle_error,
+    averaged_nees,
+    circle_track,
+    dwna_track,
+    head_on_record,
+    mean_goal_error,
+    rmse,
+    straight_tracks,
+)
 
 
 # 1. KF vs finite-difference velocity RMSE
-def _kf_fd_velocity_rmse(tk, seed, n=200):
+def _kf_fd_velocity_rmse(seed, n=200):
     """Velocity RMSE of the CV Kalman filter and of finite differences on a straight track."""
     rng = np.random.default_rng(seed)
     truth = np.zeros((n, 4))
@@ -34,27 +39,27 @@ def _kf_fd_velocity_rmse(tk, seed, n=200):
     z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
     s, _ = ConstantVelocityKF(DT, SIGMA, q=1e-3).filter(z)
     fd = finite_difference(z, DT)
-    r_kf = tk.rmse(s[1:, 2:], truth[1:, 2:])
-    r_fd = tk.rmse(np.c_[fd.vx, fd.vy][1:], truth[1:, 2:])
+    r_kf = rmse(s[1:, 2:], truth[1:, 2:])
+    r_fd = rmse(np.c_[fd.vx, fd.vy][1:], truth[1:, 2:])
     return r_kf, r_fd
 
 
-def check_kf_fd_test_seed(tk):
-    r_kf, r_fd = _kf_fd_velocity_rmse(tk, 1)
+def check_kf_fd_test_seed():
+    r_kf, r_fd = _kf_fd_velocity_rmse(1)
     return f"KF/FD velocity RMSE (test seed): {r_kf:.4f} / {r_fd:.4f} = {r_kf / r_fd:.3f}"
 
 
-def check_kf_fd_other_seeds(tk):
+def check_kf_fd_other_seeds():
     ratios = []
     for seed in range(100, 150):
-        r_kf, r_fd = _kf_fd_velocity_rmse(tk, seed)
+        r_kf, r_fd = _kf_fd_velocity_rmse(seed)
         ratios.append(r_kf / r_fd)
     return f"KF/FD ratio over 50 other seeds: mean {np.mean(ratios):.3f}, max {np.max(ratios):.3f}"
 
 
 # 2. Averaged NEES vs the chi-square band
-def check_anees(tk, runs=200):
-    anees, lo, hi = tk.averaged_nees(runs)
+def check_anees(runs=200):
+    anees, lo, hi = averaged_nees(runs)
     inside = np.mean((anees >= lo) & (anees <= hi))
     return (
         f"ANEES ({runs} runs, dim 4): time-mean {anees.mean():.3f}, "
@@ -83,37 +88,37 @@ def _log_slope(sizes, errors):
     return np.polyfit(np.log(sizes), np.log(errors), 1)[0]
 
 
-def check_goal_slope_n_t(tg):
+def check_goal_slope_n_t():
     n_ts = np.array([10, 20, 40, 80, 160, 320])
-    e_t = np.array([tg.mean_error(nt, 3) for nt in n_ts])
+    e_t = np.array([mean_goal_error(nt, 3) for nt in n_ts])
     return f"goal mean error vs n_t {_error_table(n_ts, e_t)} slope {_log_slope(n_ts, e_t):.3f}"
 
 
-def check_goal_slope_n_z(tg):
+def check_goal_slope_n_z():
     n_zs = np.array([2, 4, 8, 16])
-    e_z = np.array([tg.mean_error(30, nz, offset=10_000) for nz in n_zs])
+    e_z = np.array([mean_goal_error(30, nz, offset=10_000) for nz in n_zs])
     return f"goal mean error vs n_z {_error_table(n_zs, e_z)} slope {_log_slope(n_zs, e_z):.3f}"
 
 
-def check_goal_nees(tg, runs=300):
+def check_goal_nees(runs=300):
     g_nees = []
     for s in range(runs):
-        est = estimate_goal(tg.straight_tracks(np.random.default_rng(20_000 + s), 30, 3))
-        d = est.position - tg.GOAL
+        est = estimate_goal(straight_tracks(np.random.default_rng(20_000 + s), 30, 3))
+        d = est.position - GOAL
         g_nees.append(d @ np.linalg.solve(est.covariance, d))
     return f"goal covariance NEES mean (2 dof expected 2): {np.mean(g_nees):.3f}"
 
 
-def check_goal_outliers(tg, runs=40):
+def check_goal_outliers(runs=40):
     plain, robust = [], []
     for s in range(runs):
         rng = np.random.default_rng(30_000 + s)
-        tracks = tg.straight_tracks(rng, 30, 3)
+        tracks = straight_tracks(rng, 30, 3)
         for t in tracks:
             bad = rng.choice(30, 4, replace=False)
             t[bad] += rng.normal(0.0, 1.0, (4, 2))
-        plain.append(np.linalg.norm(estimate_goal(tracks).position - tg.GOAL))
-        robust.append(np.linalg.norm(estimate_goal(tracks, robust=True).position - tg.GOAL))
+        plain.append(np.linalg.norm(estimate_goal(tracks).position - GOAL))
+        robust.append(np.linalg.norm(estimate_goal(tracks, robust=True).position - GOAL))
     return (
         f"goal with 13% outliers: median error plain {np.median(plain):.3f} m, "
         f"Huber {np.median(robust):.3f} m"
@@ -121,18 +126,18 @@ def check_goal_outliers(tg, runs=40):
 
 
 # 5. UKF heading error on a circle
-def _ukf_max_heading_error(tu, seed, sigma, direction=1.0):
+def _ukf_max_heading_error(seed, sigma, direction=1.0):
     """Largest heading error (deg) after the first 100 samples of a 500-sample circle."""
     rng = np.random.default_rng(seed)
-    pos, heading, _ = tu.circle(500, direction=direction)
+    pos, heading, _ = circle_track(500, direction=direction)
     z = pos + rng.normal(0.0, sigma, pos.shape)
     st, _ = UnicycleUKF(DT, sigma, 1e-3, 1e-3).filter(z)
-    return np.degrees(tu.angle_error(st[100:, 2], heading[100:])).max()
+    return np.degrees(angle_error(st[100:, 2], heading[100:])).max()
 
 
-def check_ukf_heading_1cm(tu):
+def check_ukf_heading_1cm():
     worst = [
-        _ukf_max_heading_error(tu, seed, 0.01, direction)
+        _ukf_max_heading_error(seed, 0.01, direction)
         for direction in (1.0, -1.0)
         for seed in range(4)
     ]
@@ -142,8 +147,8 @@ def check_ukf_heading_1cm(tu):
     )
 
 
-def check_ukf_heading_2cm(tu):
-    worst = [_ukf_max_heading_error(tu, seed, 0.02) for seed in range(8)]
+def check_ukf_heading_2cm():
+    worst = [_ukf_max_heading_error(seed, 0.02) for seed in range(8)]
     return (
         f"UKF heading error at paper noise 2 cm (8 runs): max {max(worst):.2f} deg, "
         f"mean of maxima {np.mean(worst):.2f}"
@@ -151,24 +156,24 @@ def check_ukf_heading_2cm(tu):
 
 
 # 6. Smoother vs filter RMSE
-def check_kf_smoother(tk, n=300, q=0.05):
+def check_kf_smoother(n=300, q=0.05):
     rng = np.random.default_rng(7)
-    truth = tk.dwna_track(rng, n, q=q)
+    truth = dwna_track(rng, n, q=q)
     z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
     kf = ConstantVelocityKF(DT, SIGMA, q=q)
     f, _ = kf.filter(z)
     s, _ = kf.smooth(z)
     return (
-        f"KF position RMSE filter {tk.rmse(f[1:, :2], truth[1:, :2]):.4f} "
-        f"smoother {tk.rmse(s[1:, :2], truth[1:, :2]):.4f}; "
-        f"velocity filter {tk.rmse(f[1:, 2:], truth[1:, 2:]):.4f} "
-        f"smoother {tk.rmse(s[1:, 2:], truth[1:, 2:]):.4f}"
+        f"KF position RMSE filter {rmse(f[1:, :2], truth[1:, :2]):.4f} "
+        f"smoother {rmse(s[1:, :2], truth[1:, :2]):.4f}; "
+        f"velocity filter {rmse(f[1:, 2:], truth[1:, 2:]):.4f} "
+        f"smoother {rmse(s[1:, 2:], truth[1:, 2:]):.4f}"
     )
 
 
-def check_ukf_smoother(tu, n=400, sigma=0.02, skip=50):
+def check_ukf_smoother(n=400, sigma=0.02, skip=50):
     rng = np.random.default_rng(21)
-    pos, heading, _ = tu.circle(n)
+    pos, heading, _ = circle_track(n)
     z = pos + rng.normal(0.0, sigma, pos.shape)
     ukf = UnicycleUKF(DT, sigma, 1e-2, 1e-2)
     f, _ = ukf.filter(z)
@@ -178,7 +183,7 @@ def check_ukf_smoother(tu, n=400, sigma=0.02, skip=50):
         return np.sqrt(np.mean(np.sum((a[skip:, :2] - pos[skip:]) ** 2, axis=1)))
 
     def heading_rmse(a):
-        return np.degrees(np.sqrt(np.mean(tu.angle_error(a[skip:, 2], heading[skip:]) ** 2)))
+        return np.degrees(np.sqrt(np.mean(angle_error(a[skip:, 2], heading[skip:]) ** 2)))
 
     return (
         f"UKF position RMSE filter {pos_rmse(f):.4f} smoother {pos_rmse(s):.4f}; "
@@ -187,9 +192,9 @@ def check_ukf_smoother(tu, n=400, sigma=0.02, skip=50):
 
 
 # 7. 20% dropped samples
-def check_dropped_samples(tk, n=400, q=0.05):
+def check_dropped_samples(n=400, q=0.05):
     rng = np.random.default_rng(3)
-    truth = tk.dwna_track(rng, n, q=q)
+    truth = dwna_track(rng, n, q=q)
     z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
     drop = np.zeros(n, dtype=bool)
     drop[2 + rng.choice(n - 2, n // 5, replace=False)] = True
@@ -197,8 +202,8 @@ def check_dropped_samples(tk, n=400, q=0.05):
     st, _ = ConstantVelocityKF(DT, SIGMA, q=q).filter(z)
     return (
         f"KF with {drop.mean():.0%} dropped: "
-        f"position RMSE {tk.rmse(st[1:, :2], truth[1:, :2]):.4f}, "
-        f"velocity RMSE {tk.rmse(st[1:, 2:], truth[1:, 2:]):.4f}"
+        f"position RMSE {rmse(st[1:, :2], truth[1:, :2]):.4f}, "
+        f"velocity RMSE {rmse(st[1:, 2:], truth[1:, 2:]):.4f}"
     )
 
 
@@ -211,14 +216,14 @@ def _onset_offsets(pv, k0, sigma, seeds):
     return np.unique(offsets, return_counts=True)
 
 
-def check_onset_sudden_turn(td):
-    pv, _, k0 = td.head_on_record()
+def check_onset_sudden_turn():
+    pv, _, k0 = head_on_record()
     counts = _onset_offsets(pv, k0, 0.005, range(40))
     return f"sudden-turn onset offsets (sigma 5 mm, 40 seeds): {counts}"
 
 
-def check_onset_gradual_turn(td):
-    pv, _, k0 = td.head_on_record(omega=1.0)
+def check_onset_gradual_turn():
+    pv, _, k0 = head_on_record(omega=1.0)
     counts = _onset_offsets(pv, k0, 0.02, range(100, 130))
     return f"1 rad/s turn onset offsets (paper noise 2 cm, 30 seeds): {counts}"
 
@@ -239,27 +244,22 @@ def check_false_onsets(records=1000, n=200):
 
 
 def main():
-    td = importlib.import_module("test_est_detection")
-    tg = importlib.import_module("test_est_goal")
-    tk = importlib.import_module("test_est_kalman")
-    tu = importlib.import_module("test_est_unicycle")
-
-    print(check_kf_fd_test_seed(tk))
-    print(check_kf_fd_other_seeds(tk))
-    print(check_anees(tk))
+    print(check_kf_fd_test_seed())
+    print(check_kf_fd_other_seeds())
+    print(check_anees())
     print(check_steady_state_gain("cv"))
     print(check_steady_state_gain("ca"))
-    print(check_goal_slope_n_t(tg))
-    print(check_goal_slope_n_z(tg))
-    print(check_goal_nees(tg))
-    print(check_goal_outliers(tg))
-    print(check_ukf_heading_1cm(tu))
-    print(check_ukf_heading_2cm(tu))
-    print(check_kf_smoother(tk))
-    print(check_ukf_smoother(tu))
-    print(check_dropped_samples(tk))
-    print(check_onset_sudden_turn(td))
-    print(check_onset_gradual_turn(td))
+    print(check_goal_slope_n_t())
+    print(check_goal_slope_n_z())
+    print(check_goal_nees())
+    print(check_goal_outliers())
+    print(check_ukf_heading_1cm())
+    print(check_ukf_heading_2cm())
+    print(check_kf_smoother())
+    print(check_ukf_smoother())
+    print(check_dropped_samples())
+    print(check_onset_sudden_turn())
+    print(check_onset_gradual_turn())
     print(check_false_onsets())
 
 

@@ -5,7 +5,8 @@ functions (the lazy ones, which the CLI and the experiment use to start fast). A
 import from its own layer or one below it, never from one above; and no chain of imports may
 lead back to where it started. ``estimation`` is a package of its own below all of them: it
 imports nothing of ``mpcattack``. The scripts in ``studies/`` and ``benchmarks/`` import the
-package, never each other.
+package, never each other nor a test (no import, import_module or ``sys.path`` entry into
+``tests/``).
 
 A package's ``__init__`` that a submodule import runs implicitly is not an edge here (every
 package that re-exports its submodules would be a cycle); what the ``__init__`` itself
@@ -198,22 +199,67 @@ def test_no_import_cycle():
 
 
 SCRIPTS = sorted((ROOT / "studies").glob("*.py")) + sorted((ROOT / "benchmarks").glob("*.py"))
+TESTS = sorted((ROOT / "tests").rglob("*.py"))
+TEST_STEMS = {p.stem for p in TESTS} | {"tests"}
+
+
+def reaches_tests(source: str) -> list[str]:
+    """What in a script's ``source`` reaches into ``tests/``: an import_module, __import__,
+    exec or compile call given a string naming a test module (``test_est_goal``, ``tests.x``,
+    ``tests/...``), or a statement changing ``sys.path`` that names a ``tests`` folder."""
+
+    def names_test(text: str) -> bool:
+        return text.split(".")[0] in TEST_STEMS or text.startswith("tests/") or "/tests" in text
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call):
+            func = node.func
+            called = func.id if isinstance(func, ast.Name) else getattr(func, "attr", None)
+            if called in {"exec", "compile", "import_module", "__import__"}:
+                found += [f"{called}({c.value!r})" for arg in node.args for c in ast.walk(arg)
+                          if isinstance(c, ast.Constant) and isinstance(c.value, str)
+                          and names_test(c.value)]
+        if isinstance(node, ast.Assign | ast.AugAssign | ast.Expr):
+            parts = list(ast.walk(node))
+            on_path = any(isinstance(c, ast.Attribute) and c.attr == "path"
+                          and isinstance(c.value, ast.Name) and c.value.id == "sys"
+                          for c in parts)
+            if on_path and any(isinstance(c, ast.Constant) and isinstance(c.value, str)
+                               and (c.value == "tests" or names_test(c.value)) for c in parts):
+                found.append(f"sys.path (line {node.lineno})")
+    return sorted(set(found))
+
+
+def test_the_test_walk_finds_the_known_ways_in():
+    """The hack studies/estimation_checks.py once had, and its variants."""
+    old_study = (
+        "ROOT = Path(__file__).resolve().parents[1]\n"
+        "sys.path[:0] = [str(ROOT), str(ROOT / 'tests' / 'estimation')]\n"
+        "tk = importlib.import_module('test_est_kalman')\n")
+    assert reaches_tests(old_study) == ["import_module('test_est_kalman')", "sys.path (line 2)"]
+    assert reaches_tests("sys.path.insert(0, 'tests/estimation')\n"
+                     "sys.path += [str(ROOT) + '/tests']\n__import__('conftest')\n") == [
+        "__import__('conftest')", "sys.path (line 1)", "sys.path (line 2)"]
+    assert reaches_tests("sys.path.insert(0, str(Path(__file__).resolve().parents[1]))\n"
+                     "importlib.import_module('estimation.synthetic')\n") == []
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_scripts_import_the_package_not_each_other(script):
-    """A helper two studies share belongs in the package."""
-    local = {p.stem for p in SCRIPTS} | {"tests", "conftest", "cli_checks"}
-    tree = ast.parse(script.read_text(), filename=str(script))
+    """A helper two studies share, or a study and a test, belongs in the package."""
+    local = {p.stem for p in SCRIPTS} | TEST_STEMS
+    source = script.read_text()
+    tree = ast.parse(source, filename=str(script))
     names = [a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
              for a in node.names]
     names += [node.module for node in ast.walk(tree)
               if isinstance(node, ast.ImportFrom) and node.module and not node.level]
     wrong = sorted({n for n in names if n.split(".")[0] in local})
     assert not wrong, f"{script.name} imports {wrong}"
+    assert not reaches_tests(source), f"{script.name} reaches into tests/: {reaches_tests(source)}"
 
 
-TESTS = sorted((ROOT / "tests").rglob("*.py"))
 # what runs a file's code without importing it as a module of the package
 LOADERS = {"spec_from_file_location", "runpy", "run_path", "run_module"}
 EXECS = {"exec", "compile", "import_module", "__import__"}

@@ -10,32 +10,13 @@ from estimation import (
     infer_detection_radius,
     reaction_onset,
 )
-
-DT, SPEED, D = 0.1, 0.6, 2.5
-
-
-def unit(a):
-    return np.array([np.cos(a), np.sin(a)])
-
-
-def head_on_record(turn=0.7, omega=None, n=120, heading=np.pi / 4):
-    """Victim drives straight; the attacker comes from 8 m straight ahead at 0.6 m/s and stops
-    once the victim reacts. The victim reacts at the first sample k0 with distance <= D: from
-    k0 on it turns by ``turn`` rad once (holonomic-like) or at rate ``omega`` (unicycle-like).
-    Returns victim positions, attacker positions, k0."""
-    pv, pa = np.zeros((n, 2)), np.zeros((n, 2))
-    pos, attacker = np.zeros(2), 8.0 * unit(heading)
-    k0 = None
-    for k in range(n):
-        pv[k], pa[k] = pos, attacker
-        if k0 is None and np.linalg.norm(attacker - pos) <= D:
-            k0 = k
-        if k0 is not None:
-            heading += (turn if k == k0 else 0.0) if omega is None else omega * DT
-        pos = pos + SPEED * DT * unit(heading)
-        if k0 is None:
-            attacker = attacker + SPEED * DT * (pos - attacker) / np.linalg.norm(pos - attacker)
-    return pv, pa, k0
+from estimation.synthetic import (
+    DETECTION_RADIUS,
+    DT,
+    SPEED,
+    head_on_record,
+    unit_vector,
+)
 
 
 def sweep_record(side, alpha_edge=1.309, n=140, heading=-0.6, distance=2.0):
@@ -50,11 +31,11 @@ def sweep_record(side, alpha_edge=1.309, n=140, heading=-0.6, distance=2.0):
         bearing = side * (np.radians(90.0) - np.radians(1.0) * max(0, k - 20))
         bearings[k] = bearing
         pv[k] = pos
-        pa[k] = pos + distance * unit(heading + bearing)
+        pa[k] = pos + distance * unit_vector(heading + bearing)
         if k0 is None and abs(bearing) <= alpha_edge + 1e-12:
             k0 = k
             victim_heading -= side * np.radians(30.0)
-        pos = pos + SPEED * DT * unit(victim_heading)
+        pos = pos + SPEED * DT * unit_vector(victim_heading)
     return pv, pa, k0, bearings[k0]
 
 
@@ -70,7 +51,7 @@ def test_sudden_turn_onset_is_found():
         assert k is not None
         offsets.append(k - k0)
         radius = infer_detection_radius(z, pa, sigma)
-        assert D - 2 * closing <= radius <= D + 2 * closing
+        assert DETECTION_RADIUS - 2 * closing <= radius <= DETECTION_RADIUS + 2 * closing
     offsets = np.array(offsets)
     assert np.all(np.abs(offsets) <= 2) and np.mean(offsets == 0) >= 0.85, offsets
 
@@ -107,7 +88,8 @@ def test_pure_noise_never_triggers(sigma_known):
         rng = np.random.default_rng(5000 + seed)
         a = rng.uniform(-np.pi, np.pi)
         sigma = rng.choice([0.005, 0.02])
-        p = np.outer(np.arange(200) * SPEED * DT, unit(a)) + rng.normal(0.0, sigma, (200, 2))
+        p = np.outer(np.arange(200) * SPEED * DT, unit_vector(a))
+        p += rng.normal(0.0, sigma, (200, 2))
         hits += detect_reaction_onset(p, sigma if sigma_known else None) is not None
     assert hits == 0
 
@@ -116,7 +98,8 @@ def test_heading_test_statistics_under_noise():
     z = []
     for seed in range(200):
         rng = np.random.default_rng(9000 + seed)
-        p = np.outer(np.arange(150) * SPEED * DT, unit(0.3)) + rng.normal(0.0, 0.01, (150, 2))
+        p = np.outer(np.arange(150) * SPEED * DT, unit_vector(0.3))
+        p += rng.normal(0.0, 0.01, (150, 2))
         t = heading_test(p, 0.01, lag=3)
         ok = np.isfinite(t.deviation)
         z.append(t.deviation[ok] / t.std[ok])
@@ -140,7 +123,7 @@ def test_detection_angles_from_bearing_sweeps():
 
 def test_no_reaction_gives_none():
     rng = np.random.default_rng(0)
-    p = np.outer(np.arange(100) * 0.06, unit(1.0)) + rng.normal(0, 0.01, (100, 2))
+    p = np.outer(np.arange(100) * 0.06, unit_vector(1.0)) + rng.normal(0, 0.01, (100, 2))
     attacker = p + 5.0
     assert infer_detection_radius(p, attacker, 0.01) is None
     assert reaction_onset(p, attacker, 0.01) is None

@@ -6,31 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimation import estimate_goal
-
-GOAL = np.array([12.0, 12.0])
-
-
-def straight_tracks(rng, n_t, n_z, sigma=0.02, far=10.0, near=4.0, goal=GOAL):
-    """n_z tracks heading to ``goal`` from bearings spread over a half plane, each with n_t
-    evenly spaced points between distance ``far`` and ``near`` from the goal."""
-    bearings = np.pi + np.linspace(0.0, np.pi, n_z, endpoint=False) + rng.uniform(0, np.pi / n_z)
-    tracks = []
-    for b in bearings:
-        u = np.array([np.cos(b), np.sin(b)])
-        s = np.linspace(far, near, n_t)
-        tracks.append(goal + s[:, None] * u + rng.normal(0.0, sigma, (n_t, 2)))
-    return tracks
-
-
-def mean_error(n_t, n_z, seeds=150, offset=0):
-    errors = [
-        np.linalg.norm(
-            estimate_goal(straight_tracks(np.random.default_rng(offset + s), n_t, n_z)).position
-            - GOAL
-        )
-        for s in range(seeds)
-    ]
-    return float(np.mean(errors))
+from estimation.synthetic import GOAL, mean_goal_error, straight_tracks
 
 
 def test_noise_free_tracks_meet_at_the_goal_including_vertical_ones():
@@ -46,14 +22,14 @@ def test_noise_free_tracks_meet_at_the_goal_including_vertical_ones():
 
 def test_error_shrinks_with_points_per_track():
     n_ts = np.array([10, 20, 40, 80, 160, 320])
-    errors = np.array([mean_error(n_t, 3) for n_t in n_ts])
+    errors = np.array([mean_goal_error(n_t, 3) for n_t in n_ts])
     slope = np.polyfit(np.log(n_ts), np.log(errors), 1)[0]
     assert slope <= -0.4, (slope, errors)
 
 
 def test_error_shrinks_with_number_of_tracks():
     n_zs = np.array([2, 4, 8, 16])
-    errors = np.array([mean_error(30, n_z, offset=10_000) for n_z in n_zs])
+    errors = np.array([mean_goal_error(30, n_z, offset=10_000) for n_z in n_zs])
     assert np.all(np.diff(errors) < 0.0), errors
     assert np.polyfit(np.log(n_zs), np.log(errors), 1)[0] <= -0.3, errors
 

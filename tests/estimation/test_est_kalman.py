@@ -3,26 +3,9 @@ gain (control.dlqe), RTS smoother, missing samples."""
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 
 from estimation import ConstantVelocityKF, finite_difference, steady_state_gain
-
-DT, SIGMA = 0.1, 0.02
-
-
-def dwna_track(rng, n, q, dt=DT):
-    """Truth [x, y, vx, vy] under piecewise-constant white acceleration of variance q."""
-    x = np.zeros((n, 4))
-    x[0] = [0.0, 0.0, 0.4, 0.3]
-    for k in range(1, n):
-        a = rng.normal(0.0, np.sqrt(q), 2)
-        x[k, :2] = x[k - 1, :2] + dt * x[k - 1, 2:] + 0.5 * dt**2 * a
-        x[k, 2:] = x[k - 1, 2:] + dt * a
-    return x
-
-
-def rmse(a, b):
-    return float(np.sqrt(np.nanmean(np.sum((a - b) ** 2, axis=1))))
+from estimation.synthetic import DT, SIGMA, averaged_nees, dwna_track, rmse
 
 
 def test_velocity_rmse_beats_finite_differences():
@@ -38,20 +21,6 @@ def test_velocity_rmse_beats_finite_differences():
     rmse_kf = rmse(states[1:, 2:], truth[1:, 2:])
     rmse_fd = rmse(fd_v[1:], truth[1:, 2:])
     assert rmse_kf <= rmse_fd / 3.0, (rmse_kf, rmse_fd)
-
-
-def averaged_nees(runs: int = 200, n: int = 60, q: float = 0.05):
-    """Per-step NEES of the CV filter averaged over ``runs`` seeded tracks, and the 95% band."""
-    nees = np.zeros((runs, n))
-    for seed in range(runs):
-        rng = np.random.default_rng(1000 + seed)
-        truth = dwna_track(rng, n, q)
-        z = truth[:, :2] + rng.normal(0.0, SIGMA, (n, 2))
-        states, covs = ConstantVelocityKF(DT, SIGMA, q).filter(z)
-        err = states[1:] - truth[1:]
-        nees[seed, 1:] = np.einsum("ki,kij,kj->k", err, np.linalg.inv(covs[1:]), err)
-    low, high = chi2.ppf([0.025, 0.975], runs * 4) / runs
-    return nees[:, 1:].mean(axis=0), low, high
 
 
 def test_average_nees_inside_95_band():

@@ -4,23 +4,7 @@ import numpy as np
 import pytest
 
 from estimation import UnicycleUKF, unicycle_step
-
-DT, SPEED, RADIUS = 0.1, 0.6, 2.0
-
-
-def circle(n, centre=(1.0, -1.0), phase=0.3, direction=1.0):
-    """Counter-clockwise (direction=1) or clockwise circle at constant speed; returns
-    positions (n, 2), heading (n,), speed, turn rate."""
-    omega = direction * SPEED / RADIUS
-    t = np.arange(n) * DT
-    angle = phase + omega * t
-    pos = np.asarray(centre) + RADIUS * np.c_[np.cos(angle), np.sin(angle)]
-    heading = angle + direction * np.pi / 2.0
-    return pos, heading, omega
-
-
-def angle_error(a, b):
-    return np.abs(np.mod(a - b + np.pi, 2 * np.pi) - np.pi)
+from estimation.synthetic import DT, SPEED, angle_error, circle_track
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -28,7 +12,7 @@ def angle_error(a, b):
 def test_heading_error_small_after_convergence(seed, direction):
     rng = np.random.default_rng(seed)
     sigma, n = 0.01, 500  # the heading crosses +-pi several times on the way
-    pos, heading, omega = circle(n, direction=direction)
+    pos, heading, omega = circle_track(n, direction=direction)
     z = pos + rng.normal(0.0, sigma, pos.shape)
     states, covs = UnicycleUKF(DT, sigma, q_v=1e-3, q_omega=1e-3).filter(z)
     assert states.shape == (n, 5) and covs.shape == (n, 5, 5)
@@ -42,7 +26,7 @@ def test_heading_error_small_after_convergence(seed, direction):
 def test_smoother_beats_filter():
     rng = np.random.default_rng(21)
     sigma, n = 0.02, 400
-    pos, heading, _ = circle(n)
+    pos, heading, _ = circle_track(n)
     z = pos + rng.normal(0.0, sigma, pos.shape)
     ukf = UnicycleUKF(DT, sigma, q_v=1e-2, q_omega=1e-2)
     filtered, _ = ukf.filter(z)
@@ -60,7 +44,7 @@ def test_smoother_beats_filter():
 def test_dropped_samples_still_filter():
     rng = np.random.default_rng(8)
     sigma, n = 0.01, 400
-    pos, heading, _ = circle(n)
+    pos, heading, _ = circle_track(n)
     z = pos + rng.normal(0.0, sigma, pos.shape)
     dropped = np.zeros(n, dtype=bool)
     dropped[3 + rng.choice(n - 3, n // 5, replace=False)] = True  # exactly 20%, not the first 3
@@ -96,7 +80,7 @@ def test_far_from_the_origin():
     # where in that range a machine lands: 1.1e-6 was seen).
     rng = np.random.default_rng(2)
     n, sigma = 200, 0.01
-    pos, heading, _ = circle(n)
+    pos, heading, _ = circle_track(n)
     z = pos + rng.normal(0.0, sigma, pos.shape)
     shift = np.array([4.0e5, 5.5e6])
     tol = n * np.spacing(np.abs(shift).max()) / sigma
