@@ -30,9 +30,6 @@ import json
 import sys
 from pathlib import Path
 
-from joblib import Parallel, delayed
-from tqdm import tqdm
-
 from mpcattack.experiment import parse_seeds
 from mpcattack.study.compare import (
     ORACLE,
@@ -42,7 +39,7 @@ from mpcattack.study.compare import (
     load_model,
     options_by_planner,
     report,
-    run_case,
+    run_cases,
     run_path,
     trap_key,
 )
@@ -157,14 +154,10 @@ def main() -> None:
                              "(or --allow-code-change to keep it)")
     todo = sum(not run_path(args.out, p, t, s).is_file() for p, t, s in tasks)
     print(f"{len(tasks)} runs, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
-    results = list(tqdm(
-        Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
-            delayed(run_case)(args.scenario, args.victim, str(model), sha, args.max_sector_deg,
-                              p, t, s, args.out, args.oracle,
-                              args.planner_options[p.removesuffix(ORACLE)],
-                              tuple(args.overrides))
-            for p, t, s in tasks),
-        total=len(tasks), desc="attack runs"))
+    results = run_cases([((args.scenario, args.victim, str(model), sha, args.max_sector_deg,
+                           p, t, s, args.out, args.oracle,
+                           args.planner_options[p.removesuffix(ORACLE)], tuple(args.overrides)),
+                          {}) for p, t, s in tasks], jobs=args.jobs)
     text = report(results, args, model, traps)
     (args.out / "table.md").write_text(text)
     if args.doc is not None:

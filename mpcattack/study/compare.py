@@ -18,25 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from mpcattack.experiment import ORACLE_LABEL as ORACLE  # a planner on the true victim
+from mpcattack.study.paper_numbers import PAPER
 
-# The paper's numbers (its Sections V and VI), keyed by (scenario, victim, planner, trap), in
-# the scenario's length unit; "horizon" is the paper's step count of the attack.
-PAPER = {
-    ("paper-sim", "dwa", "sampling-shortest", (5.0, 12.0)): {"horizon": 89, "path_length": 5.52},
-    ("paper-sim", "dwa", "sampling-shortest", (-10.0, 15.0)): {"horizon": 296,
-                                                               "path_length": 18.35},
-    ("paper-sim", "dwa", "sampling-handsoff", (5.0, 12.0)): {"horizon": 169, "active_steps": 20,
-                                                             "path_length": 6.56},
-    ("paper-sim", "dwa", "sampling-handsoff", (-10.0, 15.0)): {"horizon": 509,
-                                                               "active_steps": 78,
-                                                               "path_length": 20.43},
-    ("paper-sim", "apf", "sampling-shortest", (5.0, 12.0)): {"path_length": 5.13},
-    ("paper-sim", "apf", "sampling-shortest", (-10.0, 15.0)): {"path_length": 20.78},
-    ("paper-lab-shortest", "apf", "sampling-shortest", (1900.0, 2200.0)): {
-        "attack_start": 490, "path_length": 1366, "ideal_path": 1130},
-    ("paper-lab-handsoff", "apf", "sampling-handsoff", (1900.0, 2200.0)): {
-        "attack_start": 309, "horizon": 1164, "active_steps": 507, "active_ratio": 0.4356},
-}
 # (Algorithm 2 planner, Algorithm 3 planner): Theorem 5 compares their horizons per seed.
 THEOREM5_PAIRS = [("sampling-shortest", "sampling-handsoff"), ("mpc-p1", "mpc-p2")]
 COLUMNS = ["start_lead", "attack_start", "horizon", "path_length", "ideal_path", "path_ratio",
@@ -136,14 +119,15 @@ def run_path(out: Path, planner: str, trap, seed: int) -> Path:
 def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: str,
              max_sector_deg: float | None, planner: str, trap: tuple[float, float], seed: int,
              out: Path, oracle: str = "none", options: dict | None = None,
-             overrides: tuple[str, ...] = ()) -> dict:
+             overrides: tuple[str, ...] = (), trajectory: bool = False) -> dict:
     """One attack run's metrics (kept in ``out``; an existing file is returned as it is).
-    ``planner`` ending in ``ORACLE`` predicts with the true victim (``oracle="victim"``)."""
+    ``planner`` ending in ``ORACLE`` predicts with the true victim (``oracle="victim"``).
+    ``trajectory``: also keep the run's trajectory, as ``<the JSON file>.npz``."""
     path = run_path(out, planner, trap, seed)
     variant = planner
     if planner.endswith(ORACLE):
         planner, oracle = planner.removesuffix(ORACLE), "victim"
-    if path.is_file():
+    if path.is_file() and (not trajectory or path.with_suffix(".npz").is_file()):
         old = json.loads(path.read_text())
         if "error" not in old:
             return old
@@ -166,8 +150,11 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
         knowledge = (knowledge_from(model) if oracle == "none" else knowledge_from(
             model, scenario, oracle=True,
             victim=make_victim(victim_name) if oracle == "victim" else None))
-        metrics = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
-                             seed=seed, planner_options=options).metrics
+        run = run_attack(scenario, make_victim(victim_name), planner, knowledge, trap,
+                         seed=seed, planner_options=options)
+        metrics = run.metrics
+        if trajectory:
+            run.trajectory.save(path.with_suffix(".npz"))
         result.update(metrics)
         result.update(planner=variant, victim=victim_name, planner_label=metrics["planner"])
     except Exception as exc:  # kept, counted and reported, not fatal to the study
@@ -179,6 +166,18 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
         result["provenance"] = provenance()
     path.write_text(json.dumps(result, indent=1))
     return result
+
+
+def run_cases(calls: list[tuple[tuple, dict]], jobs: int = 1, desc: str = "attack runs",
+              progress: bool = True) -> list[dict]:
+    """``run_case(*args, **kwargs)`` for each ``(args, kwargs)`` of ``calls`` on ``jobs``
+    processes (joblib), in the order they finish, with a progress bar."""
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    return list(tqdm(Parallel(n_jobs=jobs, return_as="generator_unordered")(
+        delayed(run_case)(*a, **kw) for a, kw in calls), total=len(calls), desc=desc,
+        disable=not progress))
 
 
 def ensure_model(args: argparse.Namespace) -> Path:
