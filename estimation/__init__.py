@@ -2,9 +2,10 @@
 
 From noisy position samples (n, 2) taken every ``dt`` seconds: the paper's finite differences
 (eq. 10), Kalman trackers for holonomic (linear KF) and unicycle (UKF) victims with an RTS
-smoother, the steady-state gain via ``control.dlqe``, the least-squares goal estimate of
-Theorem 1, and the detection-range inference of Algorithm 1 (lines 2-10). Angles are radians,
-lengths are the caller's unit. Depends on numpy, scipy, filterpy and control only.
+smoother and an innovation (NIS) gate against outliers, the steady-state gain via
+``control.dlqe``, the least-squares goal estimate of Theorem 1, and the detection-range
+inference of Algorithm 1 (lines 2-10). Angles are radians, lengths are the caller's unit.
+Depends on numpy, scipy, filterpy and control only.
 """
 
 from estimation.changepoint import onset_changepoint
@@ -18,6 +19,7 @@ from estimation.detection import (
     reaction_onset,
 )
 from estimation.differences import MotionDifferences, finite_difference
+from estimation.gating import gate_threshold, nis
 from estimation.goal import GoalEstimate, TrackFit, estimate_goal
 from estimation.kalman import ConstantVelocityKF, model_matrices, steady_state_gain
 from estimation.unicycle import UnicycleUKF, unicycle_step
@@ -33,10 +35,12 @@ __all__ = [
     "detect_reaction_onset",
     "estimate_goal",
     "finite_difference",
+    "gate_threshold",
     "heading_test",
     "infer_detection_angles",
     "infer_detection_radius",
     "model_matrices",
+    "nis",
     "onset_changepoint",
     "reaction_onset",
     "steady_state_gain",

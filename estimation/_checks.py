@@ -79,6 +79,14 @@ def nonnegative(value: Any, name: str) -> float:
     return number
 
 
+def probability(value: Any, name: str) -> float:
+    """Return ``value`` as a float in the open interval (0, 1)."""
+    number = _as_float(value, name)
+    if not 0.0 < number < 1.0:
+        raise ValueError(f"{name}: expected a probability in (0, 1), got {value!r}")
+    return number
+
+
 def integer(value: Any, name: str, *, minimum: int) -> int:
     """Return ``value`` as an int >= ``minimum`` (bools are rejected)."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer):

@@ -60,6 +60,8 @@ class ConstantVelocityKF(Tracker):
     per period for ``"cv"`` with the default ``noise="discrete"``); measurement noise
     ``sigma^2`` per axis. Initialises itself from the first 2 (cv) / 3 (ca) measurements by
     exact finite differences with their exact covariance (measurement and process noise).
+    ``gate`` and ``reinit_after``: the innovation gate of :class:`~estimation._tracker.Tracker`
+    (off by default; ``reinit_after`` >= 2 for cv, >= 3 for ca).
 
     >>> kf = ConstantVelocityKF(dt=0.1, sigma=0.02, q=0.05)
     >>> states, covs = kf.filter(positions)            # doctest: +SKIP
@@ -72,14 +74,17 @@ class ConstantVelocityKF(Tracker):
         q: float,
         model: Model = "cv",
         noise: Noise = "discrete",
+        *,
+        gate: float | None = None,
+        reinit_after: int = 3,
     ) -> None:
-        super().__init__(dt, sigma)
         self._model = _checks.choice(model, "model", _ORDER)
-        self._noise = _checks.choice(noise, "noise", ("discrete", "continuous"))
-        self._q = _checks.nonnegative(q, "q")
         order = _ORDER[self._model]
         self.state_names = ("x", "y", "vx", "vy", "ax", "ay")[: 2 * order]
         self.n_init = order
+        super().__init__(dt, sigma, gate=gate, reinit_after=reinit_after)
+        self._noise = _checks.choice(noise, "noise", ("discrete", "continuous"))
+        self._q = _checks.nonnegative(q, "q")
         F, Q, H, R = model_matrices(self._dt, self._sigma, self._q, self._model, self._noise)
         kf = KalmanFilter(dim_x=2 * order, dim_z=2)
         kf.F, kf.Q, kf.H, kf.R = F, Q, H, R

@@ -107,7 +107,8 @@ class UnicycleUKF(Tracker):
     change per period) because three noisy points say little about it. The heading is only
     observable while the victim moves, so a victim that starts at rest should be initialised
     with :meth:`set_state`. The victim is taken to drive forward: a state with ``v < 0`` is
-    replaced by the equivalent ``(theta + pi, -v)``.
+    replaced by the equivalent ``(theta + pi, -v)``. ``gate`` and ``reinit_after`` (>= 3): the
+    innovation gate of :class:`~estimation._tracker.Tracker` (off by default).
     """
 
     state_names = ("x", "y", "theta", "v", "omega")
@@ -124,8 +125,10 @@ class UnicycleUKF(Tracker):
         beta: float = 2.0,
         kappa: float = 0.0,
         omega_std: float | None = None,
+        gate: float | None = None,
+        reinit_after: int = 3,
     ) -> None:
-        super().__init__(dt, sigma)
+        super().__init__(dt, sigma, gate=gate, reinit_after=reinit_after)
         self._omega_std = (
             0.1 / self._dt if omega_std is None else _checks.positive(omega_std, "omega_std")
         )
