@@ -45,17 +45,17 @@ def page(table: list[paper.Row], figures: dict[str, Path], doc: Path, command: s
         "(models and runs already in its --out are reused). The same "
         f"table as CSV: [{doc.with_suffix('.csv').name}]({doc.with_suffix('.csv').name}). "
         "Lengths in m (paper-sim) and px (the lab presets).", "",
-        "Each case runs one planner on every seed with one model. Alg. 2 and Alg. 3 "
-        "(sampling-shortest, sampling-handsoff) are the paper's algorithms, on the model of "
-        "Algorithm 1 (`mpcattack learn`, seed 0); the rows marked *beyond the paper* are this "
-        "toolkit's MPC planners, on the README's model of the same victim (for the DWA victim "
-        "learn + refine, else the Algorithm 1 model), beside the paper's number for the "
-        "algorithm of the same kind. *success*: runs that brought the victim within the "
-        "arrival tolerance of the trap, with a Wilson 95 % interval; every other metric is the "
-        "median over the successful runs with a bootstrap 95 % interval (n: those runs). A "
-        "row's note counts the failed runs by outcome. Theorem 5 is checked per seed where "
-        "both planners of the pair succeeded. The lab learning rows are `mpcattack learn "
-        "paper-lab-shortest` on several seeds.", "",
+        "Each case runs one planner on every seed with the model of its victim, made as the "
+        "README does: `mpcattack learn` (seed 0), and for the DWA victim `mpcattack refine` "
+        "(two mpc-p1 episodes) after it. Alg. 2 and Alg. 3 (sampling-shortest, "
+        "sampling-handsoff) are the paper's algorithms; the rows marked *beyond the paper* are "
+        "this toolkit's MPC planners, beside the paper's number for its algorithm of the same "
+        "kind. *success*: runs that brought the victim within the arrival tolerance of the "
+        "trap, with a Wilson 95 % interval; every other metric is the median over the "
+        "successful runs with a bootstrap 95 % interval (n: those runs). A row's note counts "
+        "the failed runs by outcome. Theorem 5 is checked per seed where both planners of the "
+        "pair succeeded. The lab learning rows are `mpcattack learn paper-lab-shortest` on "
+        "several seeds (out-of-fold scores against the ground truth).", "",
         paper.markdown(table), "", "## Figures", "",
         "The first seed of each case: the victim (blue) bent by the attacker (red) into the "
         "trap (black cross), the entry point p_e and the ideal line to the trap (dashed), and "

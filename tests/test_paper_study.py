@@ -65,7 +65,7 @@ def test_beyond_rows_name_the_paper_algorithm_they_stand_beside():
     rows = _by_metric(paper.rows(runs, [], []), case.label + " (beyond the paper)")
     assert rows["active_steps"].paper == "20 (Alg. 3)"
     assert rows["active_steps"].ours == "30"
-    assert "README model (learn + refine)" in rows["active_steps"].how
+    assert "learn + refine" in rows["active_steps"].how
 
 
 def test_theorem5_counts_the_seeds_where_both_succeeded():

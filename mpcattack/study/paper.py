@@ -4,10 +4,10 @@ that correspond to the paper's.
 
 A *recipe* makes a model the way the README does (``mpcattack learn``, and for the DWA victim
 ``mpcattack refine``), through the command line itself, so the models are the ones a user gets.
-A *case* is an attack: a planner, a trap and a model, run on every seed. The paper's algorithms
-(sampling-shortest = Algorithm 2, sampling-handsoff = Algorithm 3) run on the Algorithm 1 model,
-as in the paper; this toolkit's MPC planners (rows marked "beyond the paper") run on the
-README's model of the same victim. Everything is kept under ``out`` and reused on a rerun.
+A *case* is an attack: a planner, a trap and the recipe's model, run on every seed. The paper's
+algorithms (sampling-shortest = Algorithm 2, sampling-handsoff = Algorithm 3) and this
+toolkit's MPC planners (rows marked "beyond the paper") plan with the same model of each
+victim. Everything is kept under ``out`` and reused on a rerun.
 ``studies/reproduce_paper.py`` is the command line.
 """
 
@@ -53,17 +53,24 @@ class Case:
     planner: str
     trap: tuple[float, float]
     metrics: tuple[str, ...]
-    beyond: bool = False  # a planner beyond the paper, on the recipe's refined model if any
+    beyond: bool = False  # a planner beyond the paper
 
     @property
     def paper(self) -> dict[str, float]:
+        """The paper's numbers for this case (for a planner beyond the paper: those of the
+        paper's algorithm of the same kind), with the path ratio where the paper gives the
+        ideal path too."""
         alg = {"mpc-p1": "sampling-shortest", "mpc-p2": "sampling-handsoff"}
         planner = alg.get(self.planner, self.planner)
-        return PAPER.get((self.recipe.scenario, self.recipe.victim, planner, self.trap), {})
+        numbers = dict(PAPER.get((self.recipe.scenario, self.recipe.victim, planner, self.trap),
+                                 {}))
+        if "path_length" in numbers and "ideal_path" in numbers:
+            numbers["path_ratio"] = numbers["path_length"] / numbers["ideal_path"]
+        return numbers
 
     def model(self, out: Path) -> Path:
-        name = "refined.npz" if self.beyond and self.recipe.refine else "model.npz"
-        return self.recipe.folder(out) / name
+        """The recipe's last model: refined if the recipe refines."""
+        return self.recipe.folder(out) / ("refined.npz" if self.recipe.refine else "model.npz")
 
 
 SIM_DWA = Recipe("sim-dwa", "paper-sim", "dwa", refine=True)
@@ -79,7 +86,7 @@ def _cases() -> list[Case]:
     cases = []
     for trap in ((5.0, 12.0), (-10.0, 15.0)):
         t = trap_label(trap)
-        tk = f"{trap[0]:g}_{trap[1]:g}"
+        tk = f"{trap[0]:g}_{trap[1]:g}".replace("-", "m")
         cases += [
             Case(f"sim-dwa-alg2-{tk}", f"sim, DWA, Alg. 2, trap {t}", SIM_DWA,
                  "sampling-shortest", trap, SHORTEST),
@@ -179,6 +186,11 @@ def run(out: Path, seeds: list[int], learn_seeds: list[int], jobs: int = 1,
         model = case.model(out)
         (out / "runs" / case.key).mkdir(parents=True, exist_ok=True)
         sha = file_sha256(model)
+        for seed in seeds:  # a run made with another model of the recipe is made again
+            path = run_path(out / "runs" / case.key, case.planner, case.trap, seed)
+            if path.is_file() and json.loads(path.read_text()).get("model_sha256") != sha:
+                path.unlink()
+                path.with_suffix(".npz").unlink(missing_ok=True)
         calls += [((case.recipe.scenario, case.recipe.victim, str(model), sha, None,
                     case.planner, case.trap, seed, out / "runs" / case.key),
                    {"trajectory": seed == seeds[0]}) for seed in seeds]
@@ -190,7 +202,7 @@ def run(out: Path, seeds: list[int], learn_seeds: list[int], jobs: int = 1,
 
 
 def _fmt(v: float) -> str:
-    if not np.isfinite(v):
+    if v is None or not np.isfinite(v):
         return "—"
     if abs(v) >= 100 or float(v).is_integer():
         return f"{v:.0f}"
@@ -208,8 +220,14 @@ def _outcomes(runs: list[dict]) -> str:
 
 
 def _seed_text(seeds: list[int]) -> str:
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
     return f"seeds {seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) \
         else "seeds " + ", ".join(map(str, seeds))
+
+
+def _interval(lo: float, hi: float) -> str:
+    return "—" if not (np.isfinite(lo) and np.isfinite(hi)) else f"{_fmt(lo)}-{_fmt(hi)}"
 
 
 def rows(runs: dict[str, list[dict]], learning: list[dict], learn_seeds: list[int]) -> list[Row]:
@@ -221,8 +239,7 @@ def rows(runs: dict[str, list[dict]], learning: list[dict], learn_seeds: list[in
         if not rs:
             continue
         ok = [r for r in rs if r.get("success")]
-        model = "README model (learn + refine)" if case.beyond and case.recipe.refine else \
-            "Algorithm 1 model"
+        model = "learn + refine" if case.recipe.refine else "learn"
         how = f"{case.planner}, {model}, {_seed_text([r['seed'] for r in rs])}"
         label = case.label + (" (beyond the paper)" if case.beyond else "")
         note = _outcomes(rs)
@@ -239,8 +256,8 @@ def rows(runs: dict[str, list[dict]], learning: list[dict], learn_seeds: list[in
                 continue
             values = [r.get(metric) for r in ok]
             med, lo, hi = median_interval([v for v in values if v is not None])
-            out.append(Row(label, metric, paper_text, _fmt(med), f"{_fmt(lo)}-{_fmt(hi)}",
-                           len(ok), how))
+            out.append(Row(label, metric, paper_text, _fmt(med), _interval(lo, hi), len(ok),
+                           how))
     for a, b in THEOREM5:
         ra = {r["seed"]: r for r in runs[a.key]}
         rb = {r["seed"]: r for r in runs[b.key]}
@@ -254,15 +271,16 @@ def rows(runs: dict[str, list[dict]], learning: list[dict], learn_seeds: list[in
                                                          "active ratio <= 0.5")):
             k = sum(c[key] for c in checks)
             lo, hi = wilson_interval(k, len(checks))
-            out.append(Row(label, text, "always", f"{k}/{len(checks)}", f"{lo:.2f}-{hi:.2f}",
-                           len(checks), how))
+            out.append(Row(label, text, "always", f"{k}/{len(checks)}",
+                           f"{lo:.2f}-{hi:.2f}" if checks else "—", len(checks), how,
+                           "" if checks else "no seed where both succeeded"))
     if learning:
         how = f"mpcattack learn paper-lab-shortest, {_seed_text(learn_seeds)}"
         for metric in LEARNING_METRICS:
             values = [m.get(metric) for m in learning]
             med, lo, hi = median_interval([v for v in values if v is not None])
             out.append(Row("lab learning", metric, _fmt(PAPER_LAB_LEARNING[metric]), _fmt(med),
-                           f"{_fmt(lo)}-{_fmt(hi)}", len(values), how))
+                           _interval(lo, hi), len(values), how))
     return out
 
 
