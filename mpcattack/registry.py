@@ -41,6 +41,7 @@ PLANNERS = {
 VICTIMS = {
     "dwa": "mpcattack.victims.dwa:DWAVictim",
     "apf": "mpcattack.victims.apf:APFVictim",
+    "socialforce": "mpcattack.victims.socialforce:SocialForceVictim",  # extra "victims"
 }
 
 

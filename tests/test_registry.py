@@ -122,8 +122,8 @@ def test_entry_point_planner_is_made_by_name_with_its_options(somebody_victims):
 def test_unknown_names_are_one_line_errors_listing_the_known_ones(somebody_victims):
     with pytest.raises(InputError) as victim:
         make_victim("zigzag")
-    assert str(victim.value) == ("victim: must be one of dwa, apf, their-name, broken, needy or "
-                                 "module:Class (got 'zigzag')")
+    assert str(victim.value) == ("victim: must be one of dwa, apf, socialforce, their-name, "
+                                 "broken, needy or module:Class (got 'zigzag')")
     with pytest.raises(InputError) as planner:
         make_planner("zigzag", (5.0, 12.0))
     assert str(planner.value) == ("--planner: must be one of " + ", ".join(PLANNERS)
