@@ -221,6 +221,7 @@ def run_attack(
         planner=label, victim=getattr(victim, "name", type(victim).__name__),
         trap=[float(t) for t in trap], seed=seed, oracle=bool(knowledge.oracle),
         entry_rule=stats.entry_rule, start_lead=stats.start_lead, reentries=stats.reentries,
-        **stats.counters(), provenance=traj.meta["provenance"],
+        nonfinite_evaluations=stats.nonfinite_evaluations, **stats.counters(),
+        provenance=traj.meta["provenance"],
     )
     return AttackResult(traj, metrics)

@@ -93,19 +93,25 @@ class PlannerStats:
 
     ``attack_start`` the control step a_s at which the attack started (None: never);
     ``plan_ms`` the wall time of each attack decision; ``solver_failures`` decisions whose
-    solve failed (the fallback move was used); ``entry_rule`` which rule started the attack;
+    solve failed (the fallback move was used); ``nonfinite_evaluations`` predictions, solver
+    results and moves found holding NaN or inf (each answered with a fallback move, never sent
+    to the world); ``entry_rule`` which rule started the attack;
     ``start_lead`` how far before p_e the attack started (length); ``reentries`` moves back into
     the learned sector; ``turn_radius`` the victim's learned turning radius under attack (None
     unless the planner probed it). The rest are counters only some planners keep, None when a
     planner does not keep them (and then left out of the metrics): ``no_descent`` sampled
     decisions with an empty descent set, ``idle_decisions`` idle steps, ``iterations_median``
     solver iterations per solve, ``active_decisions``, ``escort_decisions``, ``replans`` and
-    ``strays`` of the macro-action planner.
+    ``strays`` of the macro-action planner, and the MPC planners' ``solver_timeouts`` (solves
+    stopped by the time limit), ``solver_iteration_caps`` (solves stopped at the iteration
+    cap) and ``fallback_moves`` (the fallback moves made, by kind: ``shifted``, the previous
+    plan one instant on; ``sampled``, Algorithm 2's move; ``hold``, standing still).
     """
 
     attack_start: int | None = None
     plan_ms: list[float] = field(default_factory=list)
     solver_failures: int = 0
+    nonfinite_evaluations: int = 0
     entry_rule: str | None = None
     start_lead: float | None = None
     reentries: int = 0
@@ -117,9 +123,13 @@ class PlannerStats:
     escort_decisions: int | None = None
     replans: int | None = None
     strays: int | None = None
+    solver_timeouts: int | None = None
+    solver_iteration_caps: int | None = None
+    fallback_moves: dict[str, int] | None = None
 
     OPTIONAL = ("no_descent", "idle_decisions", "iterations_median", "active_decisions",
-                "escort_decisions", "replans", "strays")
+                "escort_decisions", "replans", "strays", "solver_timeouts",
+                "solver_iteration_caps", "fallback_moves")
 
     def counters(self) -> dict[str, Any]:
         """``turn_radius`` and the optional counters the planner keeps, in metrics order."""

@@ -92,10 +92,12 @@ def test_move_away_inside_eta_is_allowed_and_closer_is_refused():
     assert closer.velocity.tolist() == [0.0, 0.0]
 
 
-def test_non_finite_command_means_no_move():
-    p = np.array([1.0, 1.0])
-    r = apply_move(p, np.array([np.nan, 1.0]), 0.1, 1.2, FAR, 0.4, NO_OBS, 0.15)
-    assert r.position.tolist() == [1.0, 1.0] and r.velocity.tolist() == [0.0, 0.0]
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_command_is_refused(bad):
+    """The world's last line of defence: it never moves the attacker by a NaN or inf."""
+    with pytest.raises(ValueError, match=r"attacker move: .*must be two finite numbers"):
+        apply_move(np.array([1.0, 1.0]), np.array([bad, 1.0]), 0.1, 1.2, FAR, 0.4, NO_OBS,
+                   0.15)
 
 
 # ---------------------------------------------------------------------------- sensor

@@ -25,6 +25,9 @@ base class does the rest of Algorithm 2 around it:
 
 Decisions are taken at sensor instants; the command is held until the next one. Moves are
 velocities (length/s); the world clips them to mu, to eta and out of static obstacles anyway.
+A prediction that holds NaN or inf is answered by :meth:`AttackPlanner.unpredicted_move`, and
+a move that does is replaced by standing still: each counts in ``nonfinite_evaluations``, and
+no non-finite move reaches the world (which refuses one).
 """
 
 from __future__ import annotations
@@ -51,6 +54,12 @@ from mpcattack.tracking import VictimEstimate, VictimTracker
 
 TURN_PROBE_S = 2.0  # s, how long the turning-radius probe holds the attacker at each spot
 RECHOOSE = 1.05  # a planned start is chosen again when the victim's speed grew by this factor
+FALLBACKS = ("shifted", "sampled", "hold")  # the kinds of fallback move (PlannerStats)
+
+
+def finite(*values: ArrayLike) -> bool:
+    """Whether every number in ``values`` is finite (no NaN, no inf)."""
+    return all(np.all(np.isfinite(v)) for v in values)
 
 
 @dataclass(frozen=True)
@@ -142,6 +151,8 @@ class AttackPlanner:
         self.plan_ms: list[float] = []
         self.reentries = 0
         self.solver_failures = 0
+        self.nonfinite_evaluations = 0
+        self.fallback_moves = dict.fromkeys(FALLBACKS, 0)
         self.on_reset()
 
     def on_reset(self) -> None:
@@ -151,16 +162,24 @@ class AttackPlanner:
         """The run's counters; a subclass that keeps more adds them (``dataclasses.replace``)."""
         return PlannerStats(
             attack_start=self.attack_start, plan_ms=self.plan_ms,
-            solver_failures=self.solver_failures, entry_rule=self.entry_rule,
+            solver_failures=self.solver_failures,
+            nonfinite_evaluations=self.nonfinite_evaluations, entry_rule=self.entry_rule,
             start_lead=self.start_lead, reentries=self.reentries, turn_radius=self.turn_radius)
 
     def step(self, observation: Observation) -> NDArray[np.float64]:
         if observation.measurement is None:
             return self.command
+        command = self._next_command(observation)
+        if not finite(command):  # the last line before the world, which would refuse it
+            self.nonfinite_evaluations += 1
+            command = self.hold()
+        self.command = command
+        return command
+
+    def _next_command(self, observation: Observation) -> NDArray[np.float64]:
         now = self.tracker.update(observation.measurement)
         if now is None:
-            self.command = np.zeros(2)
-            return self.command
+            return np.zeros(2)
         p_a = np.asarray(observation.attacker_position, dtype=float)
         if self.phase == "wait":
             self._reachable_start(now, p_a)
@@ -168,25 +187,37 @@ class AttackPlanner:
                 self.phase = "approach" if self.approach_first else "attack"
                 self.attack_start = observation.step
             else:
-                self.command = self.velocity_to(p_a, self._waiting_target(now.pose))
-                return self.command
+                return self.velocity_to(p_a, self._waiting_target(now.pose))
         tic = time.perf_counter()
         nxt_pose, nxt_vel = self.predictor.step(now.pose, now.vel, p_a)
         d = Decision(observation.step, now, nxt_pose[0], nxt_vel[0], p_a)
-        if self.phase == "approach":
+        if not finite(d.next_pose, d.next_vel):
+            self.nonfinite_evaluations += 1
+            command = self.unpredicted_move(d)
+        elif self.phase == "approach":
             target = self._pre_attack(d.next_pose)
             if np.hypot(*(target - p_a)) <= self.reach:
                 self.phase = "attack"
-            self.command = self.velocity_to(p_a, target)
+            command = self.velocity_to(p_a, target)
         else:
-            self.command = np.asarray(self.attack_move(d), dtype=float)
+            command = np.asarray(self.attack_move(d), dtype=float)
         self.plan_ms.append(1e3 * (time.perf_counter() - tic))
-        return self.command
+        return command
 
     # ---- for subclasses -------------------------------------------------------------------
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         """Attacker velocity (2,) for the decision ``d`` (the attack is running)."""
         raise NotImplementedError
+
+    def unpredicted_move(self, d: Decision) -> NDArray[np.float64]:
+        """The move when the victim's predicted state ``d.next_pose``, ``d.next_vel`` holds NaN
+        or inf: stand still (a planner with a plan to follow may follow it instead)."""
+        return self.hold()
+
+    def hold(self) -> NDArray[np.float64]:
+        """Stand still, counted as a ``hold`` fallback move."""
+        self.fallback_moves["hold"] += 1
+        return np.zeros(2)
 
     def reenter(self, d: Decision) -> NDArray[np.float64]:
         """Back toward the pre-attack position (the attacker has left the sector)."""

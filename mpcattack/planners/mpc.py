@@ -15,8 +15,15 @@ IPOPT or CasADi's SQP method solve the same NLP as a general sparse one. The pro
 once per run (SX graph, compiled to C by default), warm-started from the last plan shifted by
 one instant (and IPOPT's duals), and its first move executed.
 
-A failed solve never stops the run: the attacker follows the previous plan shifted, or, with
-none left, takes Algorithm 2's sampled move; each such decision counts in ``solver_failures``.
+Each solve is bounded by ``max_iter`` iterations and, with IPOPT, by ``max_solve_ms`` of wall
+time (FATROP and CasADi's SQP method take no time limit); a solve stopped by either is used if
+its iterate meets the hard constraints (``solver_timeouts``, ``solver_iteration_caps`` count
+them). A failed solve never stops the run: the attacker follows the previous plan shifted
+while it has planned moves left, and then takes Algorithm 2's sampled move; each such decision
+counts in ``solver_failures``, each fallback move in ``fallback_moves`` by kind. NaN or inf in
+the surrogate's start guesses or in the solver's result (x, objective, constraints) counts in
+``nonfinite_evaluations`` and is answered the same way (a start guess that holds one is
+dropped; with none left, the fallback move).
 The surrogate is compressed to ``centres`` kernel centres per output by default (the size of
 the expansion is nearly all of the function evaluations); ``centres=None`` keeps every support
 vector.
@@ -33,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from mpcattack.geometry import ray_sector
 from mpcattack.model.codegen import compiled, compiled_nlpsol
 from mpcattack.model.prediction import Predictor
-from mpcattack.planners.attack import AttackPlanner, Decision
+from mpcattack.planners.attack import AttackPlanner, Decision, finite
 from mpcattack.planners.sampling_shortest import SampledDescent
 from mpcattack.protocols import PlannerStats
 
@@ -53,18 +60,25 @@ _IPOPT = {
 _SQP = {"print_time": False, "print_header": False, "print_iteration": False,
         "print_status": False, "qpsol": "qrqp",
         "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}}
+# return statuses of a solve stopped by a limit (FATROP reports its IpSolverReturnFlag as a
+# number: 1 is MaxIterExceeded)
+TIME_LIMIT_STATUS = ("Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded")
+ITERATION_CAP_STATUS = ("Maximum_Iterations_Exceeded", "1")
 FEASIBILITY_TOL = 0.2  # of the scaled hard constraints: a stopped iterate is usable if within
 SECTOR_MARGIN = 0.9  # plan at most this share of D^ away, and this share of the half-angles
 
 
-def nlpsol_options(solver: str, max_iter: int, hessian: str = "exact") -> tuple[str, dict]:
+def nlpsol_options(solver: str, max_iter: int, hessian: str = "exact",
+                   max_solve_ms: float | None = None) -> tuple[str, dict]:
     """The CasADi nlpsol plugin of ``solver`` (one of ``SOLVERS``) and the MPC planners'
-    options for it, ``max_iter`` iterations per solve."""
+    options for it, ``max_iter`` iterations per solve and (IPOPT only) at most
+    ``max_solve_ms`` of wall time (None: no limit)."""
     if solver == "fatrop":
         return "fatrop", {**_FATROP, "fatrop.max_iter": max_iter}
     if solver == "ipopt":
+        limit = {} if max_solve_ms is None else {"ipopt.max_wall_time": max_solve_ms / 1e3}
         return "ipopt", {**_IPOPT, "ipopt.max_iter": max_iter,
-                         "ipopt.hessian_approximation": hessian}
+                         "ipopt.hessian_approximation": hessian, **limit}
     return "sqpmethod", {**_SQP, "max_iter": max_iter, "hessian_approximation": hessian}
 
 
@@ -99,7 +113,10 @@ class MPCSettings:
     cost on the moves; ``move_smoothing`` the smoothing of the norm at zero, a share of
     ``mu T~``), which a subclass adds to its cost; ``centres`` kernel centres per output of the
     compressed surrogate (None: all); ``solver`` "fatrop", "ipopt" or "sqp"; ``hessian``
-    "exact" or (IPOPT and SQP only) "limited-memory"; ``max_iter`` per solve; ``penalty`` the
+    "exact" or (IPOPT and SQP only) "limited-memory"; ``max_iter`` per solve;
+    ``max_solve_ms`` the wall time a solve may take (ms, IPOPT's ``max_wall_time``, checked
+    once per iteration; None: no limit; FATROP and SQP have no time limit, only ``max_iter``);
+    ``penalty`` the
     weight of the squared slacks of the soft constraints
     (:meth:`RecedingHorizon.stage_soft_constraints`, dimensionless), so the problem is
     feasible from wherever the attacker stands; ``regularisation`` of the squared moves;
@@ -131,6 +148,7 @@ class MPCSettings:
     move_smoothing: float = 1e-3
     hessian: str = "exact"
     max_iter: int = 15
+    max_solve_ms: float | None = None
     penalty: float = 1e3
     warm_start: bool = True
     multistart: bool = True
@@ -153,6 +171,15 @@ class MPCSettings:
             raise ValueError(f"hessian: must be exact with solver fatrop (got {self.hessian!r})")
         if self.max_iter < 1:
             raise ValueError(f"max_iter: must be an integer >= 1 (got {self.max_iter})")
+        if self.max_solve_ms is not None:
+            ms = self.max_solve_ms
+            if isinstance(ms, bool) or not isinstance(ms, int | float) or not (
+                    np.isfinite(ms) and ms > 0):
+                raise ValueError(f"max_solve_ms: must be a time > 0 in ms, or null for no "
+                                 f"limit (got {ms!r})")
+            if self.solver != "ipopt":
+                raise ValueError(f"max_solve_ms: needs solver ipopt; {self.solver} takes no "
+                                 f"time limit (bound it with max_iter)")
         if self.move_weight < 0:
             raise ValueError(f"move_weight: must be >= 0 (got {self.move_weight})")
         if not self.move_smoothing > 0:
@@ -182,7 +209,7 @@ class RecedingHorizon(AttackPlanner):
     instead of a walk from the wait spot while the victim drives on
     (docs/decisions/attack-start.md); ``shadow=False`` is Algorithm 2's wait beside p_s.
     ``fallback`` is Algorithm 2's sampled move (:class:`SampledDescent`), made when a solve
-    fails and no previous plan is left.
+    fails and no previous plan is left (:meth:`fall_back`).
     """
 
     name = "mpc"
@@ -195,6 +222,7 @@ class RecedingHorizon(AttackPlanner):
     move_weight = _setting("move_weight")
     move_smoothing = _setting("move_smoothing")
     max_iter = _setting("max_iter")
+    max_solve_ms = _setting("max_solve_ms")
     penalty = _setting("penalty")
     warm_start = _setting("warm_start")
     multistart = _setting("multistart")
@@ -286,9 +314,11 @@ class RecedingHorizon(AttackPlanner):
         self.plan_predictor = self.plan_predictors[0]  # the start guesses roll out through it
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
+        self.solver_timeouts = self.solver_iteration_caps = 0
         self._build()
         self._offsets = self.start_offsets()
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan
+        self._plan_left = 0  # its planned moves not yet made
         self._duals: dict | None = None
 
     def victim_steps(self) -> list[ca.Function]:
@@ -360,7 +390,8 @@ class RecedingHorizon(AttackPlanner):
         nlp = {"x": z, "p": par, "f": J, "g": g}
         self._objective = ca.Function("objective", [z, par], [J])
         self._maps: dict[tuple[str, int], ca.Function] = {}  # (function, k) -> its map over k
-        plugin, opts = nlpsol_options(self.solver_name, self.max_iter, self.hessian)
+        plugin, opts = nlpsol_options(self.solver_name, self.max_iter, self.hessian,
+                                      self.max_solve_ms)
         if self.solver_name == "fatrop":
             opts["equality"] = [bool(k == "dynamics") for k in kinds]
         self.nlpsol_options = {**opts, **self.solver_options}
@@ -408,11 +439,18 @@ class RecedingHorizon(AttackPlanner):
         """The last plan one instant on, its final position held."""
         return np.hstack([self._plan[:, 1:], self._plan[:, -1:]])
 
-    def best_start(self, plans: list[NDArray], par: NDArray) -> tuple[int, NDArray]:
-        """Index and decision vector of the plan (2, N) with the lowest objective."""
+    def best_start(self, plans: list[NDArray], par: NDArray) -> tuple[int, NDArray] | None:
+        """Index and decision vector of the plan (2, N) with the lowest objective, among those
+        whose guess and objective are finite (a batch holding NaN or inf counts in
+        ``nonfinite_evaluations``); None when there is none."""
         guesses = self._guess(np.stack(plans), par)
         costs = np.asarray(self._mapped("objective", len(plans))(guesses.T, par)).ravel()
-        i = int(np.argmin(costs))
+        usable = np.isfinite(costs) & np.all(np.isfinite(guesses), axis=1)
+        if not usable.all():
+            self.nonfinite_evaluations += 1
+            if not usable.any():
+                return None
+        i = int(np.argmin(np.where(usable, costs, np.inf)))
         return i, guesses[i]
 
     def _guess(self, plans: NDArray[np.float64], par: NDArray[np.float64]) -> NDArray:
@@ -456,31 +494,59 @@ class RecedingHorizon(AttackPlanner):
             plans += list(self.plan_predictor.pursue_offsets(
                 d.next_pose, d.next_vel, d.attacker, self._offsets, self.horizon,
                 self.reach))
-        i, x0 = self.best_start(plans, par)
+        start = self.best_start(plans, par)
+        if start is None:  # every start guess holds NaN or inf: no solve
+            self._duals = None
+            return self.fall_back(d)
+        i, x0 = start
         if i:
             lam = {}
         sol = self._solver(x0=x0, p=par, lbg=self._lbg, ubg=self._ubg, **lam)
         stats = self._solver.stats()
+        status = str(stats.get("return_status", ""))
         self.iterations.append(int(stats.get("iter_count", -1)))
-        self.solve_status.append(str(stats.get("return_status", "")))
+        self.solve_status.append(status)
+        self.solver_timeouts += status in TIME_LIMIT_STATUS
+        self.solver_iteration_caps += status in ITERATION_CAP_STATUS
         z = np.asarray(sol["x"]).ravel()
-        plan = self.split(z)[0]
         hard = self._rows["hard"]
         g = np.asarray(sol["g"]).ravel()[hard]
-        usable = (np.all(np.isfinite(z)) and np.all(g >= self._lbg[hard] - FEASIBILITY_TOL)
-                  and np.all(g <= self._ubg[hard] + FEASIBILITY_TOL))
-        if usable:  # converged, or stopped at max_iter on an iterate meeting the hard constraints
-            self._plan = plan
+        if not finite(z, np.asarray(sol["f"], dtype=float), g):
+            self.nonfinite_evaluations += 1
+        elif (np.all(g >= self._lbg[hard] - FEASIBILITY_TOL)
+              and np.all(g <= self._ubg[hard] + FEASIBILITY_TOL)):
+            # converged, or stopped by a limit on an iterate meeting the hard constraints
+            plan = self.split(z)[0]
+            self._plan, self._plan_left = plan, self.horizon - 1
             self._duals = ({"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
                            if stats.get("success") else None)
             return self.execute(d, plan)
         self.solver_failures += 1
         self._duals = None
-        if self._plan is not None and self._plan.shape[1] > 1:
-            self._plan = self._shifted()
-            return self.velocity_to(d.attacker, self._plan[:, 0])
+        return self.fall_back(d)
+
+    def fall_back(self, d: Decision) -> NDArray[np.float64]:
+        """The move when no solve gave a plan: the previous plan one instant on while it has
+        planned moves left (``shifted``), then Algorithm 2's sampled move (``sampled``)."""
+        if self._plan is not None and self._plan_left > 0:
+            return self._follow_shifted(d)
         self._plan = None
+        self.fallback_moves["sampled"] += 1
         return self.fallback(d)
+
+    def unpredicted_move(self, d: Decision) -> NDArray[np.float64]:
+        """No finite prediction of the victim: the previous plan one instant on while it has
+        planned moves left, then standing still (Algorithm 2's move needs the prediction)."""
+        self._duals = None
+        if self._plan is not None and self._plan_left > 0:
+            return self._follow_shifted(d)
+        self._plan = None
+        return self.hold()
+
+    def _follow_shifted(self, d: Decision) -> NDArray[np.float64]:
+        self._plan, self._plan_left = self._shifted(), self._plan_left - 1
+        self.fallback_moves["shifted"] += 1
+        return self.velocity_to(d.attacker, self._plan[:, 0])
 
     def execute(self, d: Decision, plan: NDArray[np.float64]) -> NDArray[np.float64]:
         """The velocity that executes the plan's first move."""
@@ -492,4 +558,7 @@ class RecedingHorizon(AttackPlanner):
 
     def stats(self) -> PlannerStats:
         return replace(super().stats(), no_descent=self.fallback.no_descent,
-                       iterations_median=self.iterations_median)
+                       iterations_median=self.iterations_median,
+                       solver_timeouts=self.solver_timeouts,
+                       solver_iteration_caps=self.solver_iteration_caps,
+                       fallback_moves=dict(self.fallback_moves))

@@ -7,6 +7,8 @@ and clear of static obstacles, predicts the victim's next position for each thro
 the descent set A^f_a: candidates with d^_vt(k+1) <= d_vt(k) (lines 13-18). The move is the
 candidate of least d^_vt(k+1) (line 20); with an empty descent set the least-bad admissible
 candidate is taken (``no_descent`` counts those decisions; the paper leaves the case open).
+Candidates whose prediction holds NaN or inf are dropped (the planner's
+``nonfinite_evaluations`` counts such a batch); with none left the attacker stands still.
 Sampling uses the planner's seed.
 """
 
@@ -51,6 +53,12 @@ class SampledDescent:
         cands = cands[ok]
         poses, _ = p.predictor.step(d.next_pose, d.next_vel, cands)
         dist = p.trap_distance(poses[:, :2])
+        predicted = np.isfinite(dist)
+        if not predicted.all():
+            p.nonfinite_evaluations += 1
+            if not predicted.any():
+                return np.zeros(2)
+            cands, dist = cands[predicted], dist[predicted]
         descent = dist <= p.trap_distance(d.next_pose[:2])[0]
         if not descent.any():
             self.no_descent += 1

@@ -37,11 +37,13 @@ def apply_move(
     body_radius: float,
 ) -> MoveResult:
     """Clip ``velocity`` to ``max_speed``, then shorten the step so that the attacker stays at
-    least ``eta`` from the victim and out of every obstacle (m, 3: x, y, radius)."""
+    least ``eta`` from the victim and out of every obstacle (m, 3: x, y, radius). A velocity
+    holding NaN or inf raises ValueError: the world never moves the attacker by one."""
     u = np.asarray(velocity, dtype=float)
+    if not np.all(np.isfinite(u)):
+        raise ValueError(f"attacker move: the planner commanded the velocity {u.tolist()}; a "
+                         "move must be two finite numbers (length/s)")
     speed = float(np.hypot(u[0], u[1]))
-    if not np.isfinite(speed):
-        u, speed = np.zeros(2), 0.0
     if speed > max_speed:
         u = u * (max_speed / speed)
     step = u * dt
