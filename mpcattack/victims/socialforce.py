@@ -54,27 +54,24 @@ class SocialForceVictim:
         pysocialforce()  # fails at once, naming the extra, when it is not installed
 
     def reset(self, config: VictimConfig, dt: float) -> None:
-        psf = pysocialforce()
+        psf, D, r = pysocialforce(), config.detection_radius, config.radius
         self.goal, self.max_speed = np.asarray(config.goal, dtype=float), config.max_speed
-        start = np.asarray(config.start, dtype=float)
-        self.start_velocity = self.max_speed / MULTIPLIER * _unit(self.goal - start)
-        D, r = config.detection_radius, config.radius
+        self.start_velocity = self.max_speed / MULTIPLIER * _unit(self.goal - config.start)
         settings = {"step_width": dt, "agent_radius": r, "max_speed_multiplier": MULTIPLIER,
                     "resolution": 1 / SPACING, "scene": {"enable_group": False},
                     # reacts to a point q when |p - q| - r < threshold + r, i.e. |p - q| < D
                     "obstacle_force": {"threshold": D - 2 * r, "sigma": D / 5}}
-        self.sim = psf.Simulator(np.array([[*start, *self.start_velocity, *self.goal]]),
-                                 config_file=config_file(psf, settings))
+        state = np.array([[*config.start, *self.start_velocity, *self.goal]])
+        self.sim = psf.Simulator(state, config_file=config_file(psf, settings))
 
     def step(self, state: VictimState, obstacles: NDArray[np.float64]) -> NDArray[np.float64]:
-        goal = self.goal + ARRIVED * _unit(self.goal - state.position)
+        goal = self.goal + ARRIVED * _unit(self.goal - state.position)  # past its 0.5 m stop
         self.sim.peds.state = np.array([[*state.position, *state.control, *goal]])
         self.sim.env.obstacles = disc_segments(obstacles)
         self.sim.step_once()
         velocity = self.sim.peds.vel()[0].copy()
         forget_history(self.sim)
-        speed = float(np.hypot(*velocity))
-        return velocity * min(1.0, self.max_speed / speed) if speed > 0 else velocity
+        return _saturate(velocity, self.max_speed)
 
 
 # ---- helpers ---------------------------------------------------------------------------------
@@ -136,6 +133,11 @@ def forget_history(sim: Any) -> None:
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return v / max(float(np.hypot(*v)), 1e-12)
+
+
+def _saturate(u: NDArray[np.float64], limit: float) -> NDArray[np.float64]:
+    n = float(np.hypot(*u))
+    return u * (limit / n) if n > limit else u
 
 
 __all__ = ["SocialForceVictim", "config_file", "disc_segments", "forget_history",
