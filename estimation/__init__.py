@@ -8,6 +8,7 @@ inference of Algorithm 1 (lines 2-10). Angles are radians, lengths are the calle
 Depends on numpy, scipy, filterpy and control only.
 """
 
+from estimation._tracker import Tracker
 from estimation.changepoint import onset_changepoint
 from estimation.detection import (
     HeadingTest,
@@ -31,6 +32,7 @@ __all__ = [
     "MotionDifferences",
     "ReactionOnset",
     "TrackFit",
+    "Tracker",
     "UnicycleUKF",
     "detect_reaction_onset",
     "estimate_goal",

@@ -143,6 +143,10 @@ def attack_metrics(
     other outcome (and for an attack that never started) they are None, as are the active ratio
     floor and Theorem 4's check, so that no failed run reads like a success. Every run reports
     its ``outcome`` and ``distance_to_trap`` (from the victim's last position, length units).
+
+    ``observations`` counts the run's sensor instants, ``observations_missing`` those whose
+    sample was lost (NaN rows of the record) and ``observations_rejected`` the samples the
+    planner's tracker gated out (the record's ``observations_rejected``), over the whole run.
     """
     trap = np.asarray(trap, dtype=float)
     v = scenario.victim
@@ -185,6 +189,9 @@ def attack_metrics(
         "entry_case": entry.case,
         "outcome": traj.meta.get("outcome"),
         "steps": traj.steps,
+        "observations": len(traj.observation),
+        "observations_missing": int(np.isnan(traj.observation[:, 0]).sum()),
+        "observations_rejected": int(traj.meta.get("observations_rejected", 0)),
     }
     if kinematics == "unicycle" and entry.case == "A1":  # Theorem 4 is stated for a unicycle
         out["theorem4"] = theorem4_check(c_s, d_te, turning_radii(traj, a_s)) if reached else None

@@ -61,8 +61,9 @@ class Victim(Protocol):
 class Observation:
     """One control instant as the attacker sees it.
 
-    ``measurement`` is the noisy victim position (2,) at sensor instants and ``None`` between
-    them; ``attacker_position`` (2,) is the attacker's own (exact) position; ``trial`` counts
+    ``measurement`` is the noisy victim position (2,) at sensor instants (NaN (2,) when the
+    sample was lost: a faulty sensor's dropout or occlusion) and ``None`` between them;
+    ``attacker_position`` (2,) is the attacker's own (exact) position; ``trial`` counts
     the victim's restarts from its start (visible to the attacker: the victim is put back).
     """
 
@@ -141,7 +142,9 @@ class PlannerStats:
 class Planner(Protocol):
     """The attacker's decision maker: ``reset`` once per run, ``step`` every control period.
 
-    A planner may set ``done = True`` to end the run (the excitation planner does).
+    A planner may set ``done = True`` to end the run (the excitation planner does), and one
+    that gates its measurements may count the ones it rejected in ``observations_rejected``
+    (the world records it after the run).
     """
 
     name: str

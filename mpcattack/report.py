@@ -32,6 +32,7 @@ GROUPS = (
                   "collisions")),
     ("Planning", ("plan_ms_median", "plan_ms_p95", "solver_failures", "entry_case",
                   "entry_point", "entry_rule", "start_lead", "reentries")),
+    ("Sensor", ("observations", "observations_missing", "observations_rejected")),
 )
 # stated in the heading lines, not in a table
 STATED = ("planner", "planner_options", "victim", "trap", "seed", "oracle",

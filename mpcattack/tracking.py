@@ -13,22 +13,25 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimation import ConstantVelocityKF, UnicycleUKF
+from estimation import ConstantVelocityKF, Tracker, UnicycleUKF
 from mpcattack.geometry import wrap_angle
 from mpcattack.scenarios.model import Scenario
 
 
-def make_tracker(kinematics: str, scenario: Scenario, offline: bool = False):
+def make_tracker(kinematics: str, scenario: Scenario, offline: bool = False) -> Tracker:
     """The attacker's online tracker for a victim of the given kinematics; ``offline``: the
     filter under the RTS smoother that builds the learning data (``learning.smoother_accel``
-    in place of ``learning.tracker_accel``)."""
+    in place of ``learning.tracker_accel``). Both gate their measurements when
+    ``sensor.gate_probability`` is above 0 (re-initialising after ``sensor.gate_reinit``
+    rejections in a row)."""
     sc = scenario
     sigma = max(sc.sensor.noise_sigma, 1e-6 * sc.learning.remote_distance)
     accel = sc.learning.smoother_accel if offline else sc.learning.tracker_accel
+    gate = {"gate": sc.sensor.gate_probability or None, "reinit_after": sc.sensor.gate_reinit}
     if kinematics == "unicycle":
         return UnicycleUKF(sc.timing.sensor_period, sigma, accel**2,
-                           sc.learning.tracker_yaw_accel**2)
-    return ConstantVelocityKF(sc.timing.sensor_period, sigma, accel**2)
+                           sc.learning.tracker_yaw_accel**2, **gate)
+    return ConstantVelocityKF(sc.timing.sensor_period, sigma, accel**2, **gate)
 
 
 def track_view(kinematics: str, x: NDArray, P: NDArray) -> tuple[NDArray, float, float, float]:
@@ -61,10 +64,11 @@ class VictimEstimate:
 class VictimTracker:
     """Feeds sensor samples to the filter and reports :class:`VictimEstimate`.
 
-    ``update(z)`` is called once per sensor period (``z`` (2,) or ``None`` for a missed sample);
-    ``estimate`` is ``None`` until the filter has initialised. A unicycle's turn rate is the
-    UKF's; a holonomic robot's is the change of its velocity direction per period. The
-    acceleration is the change of the estimated speed per period.
+    ``update(z)`` is called once per sensor period (``z`` (2,), or ``None`` or NaN for a missed
+    sample: the estimate is then the prediction); ``estimate`` is ``None`` until the filter has
+    initialised. A unicycle's turn rate is the UKF's; a holonomic robot's is the change of its
+    velocity direction per period. The acceleration is the change of the estimated speed per
+    period. ``rejected`` counts the measurements the filter's gate did not fuse (over resets).
     """
 
     def __init__(self, kinematics: str, scenario: Scenario) -> None:
@@ -72,6 +76,7 @@ class VictimTracker:
         self.period = scenario.timing.sensor_period
         self.filter = make_tracker(kinematics, scenario)
         self.estimate: VictimEstimate | None = None
+        self.rejected = 0
 
     def reset(self) -> None:
         self.filter.reset()
@@ -80,6 +85,7 @@ class VictimTracker:
     def update(self, z: ArrayLike | None) -> VictimEstimate | None:
         self.filter.predict()
         self.filter.update(z)
+        self.rejected += self.filter.accepted is False
         if not self.filter.initialized:
             return None
         x = self.filter.x

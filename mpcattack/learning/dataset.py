@@ -9,6 +9,10 @@ wrong (docs/decisions/holonomic-sensing.md). D^ and alpha^ are the probes' dated
 goal is the least-squares intersection of the recorded goal-bound tracks (Theorem 1). The same
 samples computed from the true states form the oracle dataset, the reference for the cost of
 sensor noise.
+
+A faulty sensor's record holds NaN rows where samples were lost and outliers among the rest:
+the smoother predicts through the gaps (the smoothed states fill them) and its gate (with
+``sensor.gate_probability``) leaves the outliers out, and so does the goal estimate.
 """
 
 from __future__ import annotations
@@ -27,11 +31,15 @@ from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimTracker, make_tracker, track_view
 from mpcattack.world.trajectory import Trajectory
 
+MIN_TRACK = 5  # fused samples a goal-bound track needs to enter the goal estimate
+
 
 @dataclass(frozen=True)
 class VictimRecord:
     """Victim state per sensor sample (M rows): position (M, 2), heading (M,), velocity state
-    (M, 2), acceleration (M,), heading std (M,), trial (M,); NaN where not estimated."""
+    (M, 2), acceleration (M,), heading std (M,), trial (M,); NaN where not estimated;
+    ``rejected`` (M,) the rows whose measurement the smoother's gate left out (None: not
+    smoothed)."""
 
     position: NDArray[np.float64]
     heading: NDArray[np.float64]
@@ -39,6 +47,7 @@ class VictimRecord:
     accel: NDArray[np.float64]
     heading_std: NDArray[np.float64]
     trial: NDArray[np.int64]
+    rejected: NDArray[np.bool_] | None = None
 
 
 @dataclass(frozen=True)
@@ -68,13 +77,15 @@ def _rate(values: NDArray, trial: NDArray, period: float, angular: bool = False)
     return rate
 
 
-def _record(position, heading, speed, turn_rate, std, trial, period) -> VictimRecord:
+def _record(position, heading, speed, turn_rate, std, trial, period,
+            rejected=None) -> VictimRecord:
     """Velocity state ``[speed, turn rate]`` for both kinematics: frame-invariant, so the model
     does not depend on where in the world the victim is (the paper's v_x, v_y would)."""
     if turn_rate is None:
         turn_rate = _rate(heading, trial, period, angular=True)
     velocity = np.column_stack([speed, turn_rate])
-    return VictimRecord(position, heading, velocity, _rate(speed, trial, period), std, trial)
+    return VictimRecord(position, heading, velocity, _rate(speed, trial, period), std, trial,
+                        rejected)
 
 
 def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
@@ -90,12 +101,14 @@ def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Vi
     period = scenario.timing.sensor_period
     position, heading = np.full((m, 2), np.nan), np.full(m, np.nan)
     speed, omega, std = np.full(m, np.nan), np.full(m, np.nan), np.full(m, np.nan)
+    rejected = np.zeros(m, dtype=bool)
     for t in np.unique(trial):
         rows = np.flatnonzero(trial == t)
-        if len(rows) < 4:
+        if np.isfinite(traj.observation[rows, 0]).sum() < 4:
             continue
         smoother = make_tracker(kinematics, scenario, offline=True)
         states, covs = smoother.smooth(traj.observation[rows])
+        rejected[rows] = smoother.rejected
         for r, x, P in zip(rows, states, covs, strict=True):
             if np.isfinite(x[0]):
                 position[r], heading[r], speed[r], std[r] = track_view(kinematics, x, P)
@@ -107,7 +120,7 @@ def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Vi
                 fd = finite_difference(position[ok], period)
                 heading[ok], speed[ok] = wrap_angle(fd.theta), fd.v
     turn_rate = omega if kinematics == "unicycle" else None
-    return _record(position, heading, speed, turn_rate, std, trial, period)
+    return _record(position, heading, speed, turn_rate, std, trial, period, rejected)
 
 
 def online_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
@@ -208,8 +221,10 @@ def build_dataset(
         angle = FULL_CIRCLE  # sensed from behind: no angle boundary
     else:
         angle = (probe_value("sweep_low"), probe_value("sweep_high"))
+    fused = np.isfinite(traj.observation[:, 0]) & ~est.rejected
+    tracks = [traj.observation[a:b][fused[a:b]] for a, b in log.tracks]
     try:
-        goal = estimate_goal([traj.observation[a:b] for a, b in log.tracks], robust=True)
+        goal = estimate_goal([z for z in tracks if len(z) >= MIN_TRACK], robust=True)
     except ValueError as exc:  # too few goal-bound tracks, or only parallel ones
         raise LearningFailed(f"goal estimate p^_g: {exc}") from None
 

@@ -34,6 +34,11 @@ through the stages of Algorithm 1:
 
 Everything the stages infer online is refined offline by :mod:`mpcattack.learning.dataset` from
 the smoothed record; this class only decides where the attacker goes and logs what it did.
+
+A faulty sensor (``[sensor]``) loses samples and delivers outliers: a lost sample is a row of
+NaN, an outlier a row the tracker's gate rejects. Both rows still count as sensor periods (the
+stages advance, the tracker predicts), but the tests on the recorded points (steadiness,
+reaction onsets, the retreat's distances) use only the rows the tracker fused.
 """
 
 from __future__ import annotations
@@ -114,8 +119,10 @@ class ExcitationPlanner:
         self.sigma = max(scenario.sensor.noise_sigma, 1e-6 * self.R)
         self.tracker = make_tracker(self.kinematics, scenario)
         self.log = ExcitationLog()
-        self.z: list[NDArray] = []  # every measurement, by row
+        self.z: list[NDArray] = []  # every measurement, by row (NaN: lost)
         self.p_a: list[NDArray] = []  # attacker position at each row
+        self.fused: list[bool] = []  # whether the tracker fused the row's measurement
+        self.observations_rejected = 0  # measurements the tracker's gate rejected
         self.trial_start, self.trial, self.done = 0, 0, False
         self.stages = ["approach", "behind", "sweep_high", "sweep_low", "collect"]
         if self.kinematics != "holonomic":
@@ -152,6 +159,8 @@ class ExcitationPlanner:
             self._enter("warmup")
         self.tracker.predict()
         self.tracker.update(obs.measurement)
+        self.fused.append(self.tracker.accepted is True)
+        self.observations_rejected += self.tracker.accepted is False
         if not self.tracker.initialized:
             return
         self.view = track_view(self.kinematics, self.tracker.x, self.tracker.P)
@@ -161,6 +170,13 @@ class ExcitationPlanner:
     def _enter(self, mode: str, **state) -> None:
         self.mode, self.state = mode, state
 
+    def _window(self, first: int) -> tuple[NDArray[np.int64], NDArray, NDArray]:
+        """The rows from ``first`` (>= 0) on whose measurement the tracker fused, their
+        measurements (n, 2) and the attacker positions (n, 2) at them."""
+        rows = [r for r in range(max(first, 0), len(self.z)) if self.fused[r]]
+        return (np.array(rows, dtype=np.int64), np.array([self.z[r] for r in rows]).reshape(-1, 2),
+                np.array([self.p_a[r] for r in rows]).reshape(-1, 2))
+
     def _steady(self, n: int = 2 * N_REF) -> bool:
         """The victim drove straight over the last ``n`` samples of this trial: no reaction
         onset, the points scatter about their total-least-squares line no more than the sensor
@@ -168,13 +184,15 @@ class ExcitationPlanner:
         turn has no onset and bends a short line too little to see)."""
         if self.row - self.trial_start + 1 < n or len(self.headings) < n:
             return False
-        z = np.array(self.z[-n:])
+        _, z, _ = self._window(self.row + 1 - n)
+        if len(z) < N_REF + 3:  # too many lost or rejected
+            return False
         try:
             onset = detect_reaction_onset(z, self.sigma, n_ref=N_REF)
         except ValueError:  # not moving: no heading to speak of
             return False
         centred = z - z.mean(axis=0)
-        across = np.sqrt(np.linalg.eigvalsh(centred.T @ centred)[0] / (n - 2))
+        across = np.sqrt(np.linalg.eigvalsh(centred.T @ centred)[0] / (len(z) - 2))
         headings = np.array(self.headings[-n:])
         turned = np.ptp(np.unwrap(headings[:, 0]))
         return (onset is None and across <= STRAIGHTNESS * self.sigma
@@ -206,16 +224,15 @@ class ExcitationPlanner:
             self._start_probe(self.stages[0], distance=d, bearing=b)
 
     def _start_probe(self, kind: str, distance: float, bearing: float) -> None:
-        self.log.probes.append(Probe(kind, self.row + 1 - N_REF, self.row + 1))
+        reference = int(self._window(self.trial_start)[0][-N_REF])  # the last N_REF fused rows
+        self.log.probes.append(Probe(kind, reference, self.row + 1))
         self._enter("probe", distance=distance, bearing=bearing)
 
     def _sample_probe(self, obs: Observation) -> None:
         s, probe = self.state, self.log.probes[-1]
-        if self.row >= probe.first + 1:
-            onset = reaction_onset(
-                np.array(self.z[probe.reference:]), np.array(self.p_a[probe.reference:]),
-                self.sigma, n_ref=N_REF,
-            )
+        rows, z, p_a = self._window(probe.reference)
+        if len(rows) >= N_REF + 2 and self.row >= probe.first + 1:
+            onset = reaction_onset(z, p_a, self.sigma, n_ref=N_REF)
             if onset is not None:
                 probe.onset, probe.value = self._date_onset(probe, onset.heading)
                 if probe.kind == "approach":
@@ -247,23 +264,26 @@ class ExcitationPlanner:
         self._enter("retreat", wait=TRACK_LENGTH)
 
     def _date_onset(self, probe: Probe, heading: float) -> tuple[float, float]:
-        """Onset row (fractional, change-point fit) and the distance or bearing there."""
-        z = np.array(self.z[probe.reference:])
-        t0 = onset_changepoint(z, n_ref=N_REF)
-        i, frac = int(t0), t0 - int(t0)
-        rel = (1 - frac) * (self.p_a[probe.reference + i] - z[i]) + frac * (
-            self.p_a[probe.reference + i + 1] - z[i + 1]
-        )
+        """Onset row (fractional, change-point fit over the fused rows at their times) and the
+        distance or bearing there (between the fused rows about it)."""
+        rows, z, p_a = self._window(probe.reference)
+        record = np.full((len(self.z) - probe.reference, 2), np.nan)
+        record[rows - probe.reference] = z
+        row = probe.reference + onset_changepoint(record, n_ref=probe.first - probe.reference)
+        i = min(int(np.searchsorted(rows, row, side="right")) - 1, len(rows) - 2)
+        frac = (row - rows[i]) / (rows[i + 1] - rows[i])
+        rel = (1 - frac) * (p_a[i] - z[i]) + frac * (p_a[i + 1] - z[i + 1])
         if probe.kind in ("approach", "behind"):
-            return probe.reference + t0, float(np.hypot(*rel))
-        return probe.reference + t0, float(wrap_angle(np.arctan2(rel[1], rel[0]) - heading))
+            return row, float(np.hypot(*rel))
+        return row, float(wrap_angle(np.arctan2(rel[1], rel[0]) - heading))
 
     def _sample_retreat(self, obs: Observation) -> None:
         """Stay out of reach until the victim drives straight; keep that as a goal track."""
         n = self.state["wait"]
-        recent = np.array(self.p_a[-n:]) - np.array(self.z[-n:])
+        _, z, p_a = self._window(self.row + 1 - n)
+        recent = p_a - z
         unseen = self.R if self.D_hat is None else 1.1 * self.D_hat
-        if np.hypot(*recent.T).min() > unseen and self._steady(n):
+        if len(z) and np.hypot(*recent.T).min() > unseen and self._steady(n):
             if n >= TRACK_LENGTH:
                 self.log.tracks.append((self.row + 1 - n, self.row + 1))
             self._next_stage()

@@ -147,6 +147,10 @@ def learn(
         "n_samples": int(len(data.q_in)),
         "n_trials": int(traj.meta["trials"]),
         "simulated_time_s": float(traj.time[-1]),
+        # the excitation run's sensor samples: lost (NaN rows) and gated out by its tracker
+        "observations": len(traj.observation),
+        "observations_missing": int(np.isnan(traj.observation[:, 0]).sum()),
+        "observations_rejected": int(traj.meta.get("observations_rejected", 0)),
         "n_support_vectors": model.n_support_vectors,
         "detection_radius_hat": data.detection_radius,
         "detection_radius_true": v.detection_radius,

@@ -246,6 +246,11 @@ class AttackPlanner:
             ok &= np.hypot(pts[..., 0] - x, pts[..., 1] - y) >= r + self.sc.attacker.radius
         return ok
 
+    @property
+    def observations_rejected(self) -> int:
+        """Measurements the tracker's gate rejected in this run (the world records it)."""
+        return self.tracker.rejected
+
     def trap_distance(self, points: ArrayLike) -> NDArray[np.float64]:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         return np.hypot(pts[:, 0] - self.trap[0], pts[:, 1] - self.trap[1])

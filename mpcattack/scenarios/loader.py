@@ -170,6 +170,31 @@ def _apf(t: _Table, v_max: float) -> APFConfig:
     return cfg
 
 
+def _sensor(t: _Table) -> SensorConfig:
+    """The ``[sensor]`` table: the noise, the faults (docs in ``world.sensor``) and the gate."""
+    sigma = t.number("noise_sigma", ge=0)
+    outliers = t.number("outlier_probability", ge=0, lt=1, default=0.0)
+    if outliers > 0 and sigma == 0:
+        raise InputError(f"sensor.outlier_probability: must be 0 when sensor.noise_sigma is 0 "
+                         f"(an outlier is displaced by outlier_scale x noise_sigma) "
+                         f"(got {outliers:g})")
+    cfg = SensorConfig(
+        noise_sigma=sigma,
+        dropout=t.number("dropout", ge=0, lt=1, default=0.0),
+        dropout_burst=t.integer("dropout_burst", ge=1, le=10_000, default=1),
+        outlier_probability=outliers,
+        outlier_scale=t.number("outlier_scale", gt=0, le=1e6, default=20.0),
+        occlusion=t.boolean("occlusion", default=False),
+        period_jitter=t.integer("period_jitter", ge=0, le=10_000, default=0),
+        # on by default where there are outliers to gate, off (every sample fused) otherwise
+        gate_probability=t.number("gate_probability", ge=0, lt=1,
+                                  default=0.999 if outliers > 0 else 0.0),
+        gate_reinit=t.integer("gate_reinit", ge=3, le=10_000, default=3),
+    )
+    t.finish()
+    return cfg
+
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML mapping; raises :class:`InputError`."""
     top = _Table(data, "")
@@ -189,9 +214,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     timing = Timing(control_period, sensor_period, t.integer("max_steps", ge=1, le=10_000_000))
     t.finish()
 
-    t = top.table("sensor")
-    sensor = SensorConfig(t.number("noise_sigma", ge=0))
-    t.finish()
+    sensor = _sensor(top.table("sensor"))
 
     t = top.table("victim")
     kind = t.string("kind", ("dwa", "apf"))

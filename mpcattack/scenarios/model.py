@@ -28,7 +28,25 @@ class Timing:
 
 @dataclass(frozen=True)
 class SensorConfig:
+    """The attacker's position sensor and its faults (all off by default), and the gate of the
+    attacker's trackers; the faults are drawn from the run's seed (``world.sensor``)."""
+
     noise_sigma: float  # sigma per axis, length unit
+    dropout: float = 0.0  # long-run share of the samples lost at random, in [0, 1)
+    dropout_burst: int = 1  # samples per loss burst (fixed length); 1: independent losses
+    outlier_probability: float = 0.0  # share of the samples displaced as gross outliers
+    outlier_scale: float = 20.0  # an outlier's displacement, in noise_sigma
+    occlusion: bool = False  # a sample is lost when a static obstacle blocks the sight line
+    period_jitter: int = 0  # control steps a sample may be older than its sensor instant
+    # the trackers' innovation gate (chi-square, 2 dof) at this probability; 0: no gate
+    gate_probability: float = 0.0
+    gate_reinit: int = 3  # consecutive rejections after which a tracker re-initialises
+
+    @property
+    def faulty(self) -> bool:
+        """Whether any fault is on (a fault-free sensor draws nothing but its noise)."""
+        return bool(self.dropout or self.outlier_probability or self.occlusion
+                    or self.period_jitter)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from mpcattack.scenarios.model import Point, Scenario, sensing
 from mpcattack.world.attacker import apply_move
 from mpcattack.world.kinematics import holonomic_step, unicycle_step
 from mpcattack.world.perception import ObstacleMemory
-from mpcattack.world.sensor import PositionSensor
+from mpcattack.world.sensor import FAULTS, PositionSensor
 from mpcattack.world.trajectory import Trajectory
 
 
@@ -36,6 +36,14 @@ class Simulator:
     says it is ``done``, or after ``max_steps``. With ``restart_at_goal`` a victim that reaches
     its goal is put back at its start (a new trial, as the paper repeats trials while
     learning).
+
+    The sensor's faults (``scenario.sensor``, :mod:`mpcattack.world.sensor`) draw from streams
+    spawned from ``seed``; a lost sample is a NaN row of the record's ``observation`` (at the
+    step it would have been taken) and reaches the planner as a NaN ``measurement``, so that
+    its tracker predicts through the gap. The record's metadata counts them:
+    ``observations_missing`` and, by fault, ``sensor_faults``; a planner that gates its
+    measurements reports how many it rejected as ``observations_rejected`` (its attribute of
+    that name, read after the run).
     """
 
     def __init__(
@@ -60,8 +68,9 @@ class Simulator:
         vc, ac, dt = sc.victim, sc.attacker, sc.timing.control_period
         max_steps = sc.timing.max_steps if max_steps is None else max_steps
         rng = np.random.default_rng(self.seed)
-        sensor = PositionSensor(sc.sensor.noise_sigma, sc.timing.sensor_every, rng)
         statics = static_obstacles(sc)
+        sensor = PositionSensor(sc.sensor.noise_sigma, sc.timing.sensor_every, rng,
+                                faults=sc.sensor, seed=self.seed, obstacles=statics)
         goal = np.asarray(vc.goal, dtype=float)
         victim.reset(vc, dt)
         memory = ObstacleMemory(vc)
@@ -72,16 +81,21 @@ class Simulator:
         poses, controls = [[*state.position, state.heading]], []
         attacker, velocities, active = [p_a.copy()], [], []
         obs_steps, obs, trials = [], [], [0]
+        faults = dict.fromkeys(FAULTS, 0)
         trial = 0
         eta_clips = obstacle_clips = 0
         outcome = "max_steps"
         bar = progress.bar(max_steps, desc)
         for k in range(max_steps):
             bar.update()
-            z = sensor.sample(k, state.position)
-            if z is not None:
-                obs_steps.append(k)
+            reading = sensor.read(k, poses.__getitem__, attacker.__getitem__)
+            z = None
+            if reading is not None:
+                z = reading.z if reading.z is not None else np.full(2, np.nan)
+                obs_steps.append(reading.step)
                 obs.append(z)
+                if reading.fault:
+                    faults[reading.fault] += 1
             command = self.planner.step(Observation(k, k * dt, z, p_a.copy(), trial))
 
             seen = memory(k * dt, np.vstack([statics, [*p_a, ac.radius]]), state.position,
@@ -122,6 +136,7 @@ class Simulator:
 
         bar.close()
         n = len(controls)
+        observations = np.array(obs).reshape(-1, 2)
         return Trajectory(
             time=np.arange(n + 1) * dt,
             victim_pose=np.array(poses),
@@ -130,7 +145,7 @@ class Simulator:
             attacker_velocity=np.array(velocities).reshape(n, 2),
             attacker_active=np.array(active, dtype=bool),
             observation_step=np.array(obs_steps, dtype=np.int64),
-            observation=np.array(obs).reshape(-1, 2),
+            observation=observations,
             trial=np.array(trials, dtype=np.int64),
             meta={
                 "scenario": sc.name, "victim": getattr(victim, "name", type(victim).__name__),
@@ -139,6 +154,9 @@ class Simulator:
                 "obstacle_blocks": int(obstacle_clips),
                 "trap": None if self.trap is None else self.trap.tolist(),
                 "oracle": bool(self.knowledge.oracle), "trials": trial + 1,
+                "observations_missing": int(np.isnan(observations[:, 0]).sum()),
+                "sensor_faults": faults,
+                "observations_rejected": int(getattr(self.planner, "observations_rejected", 0)),
                 "provenance": provenance(),
             },
         )
