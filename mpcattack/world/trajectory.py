@@ -22,9 +22,12 @@ class Trajectory:
     ``time`` (K+1,) s; ``victim_pose`` (K+1, 3) x, y, heading; ``victim_control`` (K, 2);
     ``attacker_position`` (K+1, 2); ``attacker_velocity`` (K, 2) applied velocity;
     ``attacker_active`` (K,) bool, nonzero move; ``observation_step`` (M,) control step of each
-    sensor sample and ``observation`` (M, 2) the noisy victim positions; ``trial`` (K+1,) the
-    trial each instant belongs to (the victim restarts from its start after reaching its goal
-    when a run repeats trials).
+    sensor sample (the step the victim was measured at, earlier than its sensor instant under
+    period jitter) and ``observation`` (M, 2) the noisy victim positions, one row per sensor
+    instant (NaN where the sample was lost); ``trial`` (K+1,) the trial each instant belongs
+    to (the victim restarts from its start after reaching its goal when a run repeats trials).
+    ``meta`` counts ``observations_missing``, the ``sensor_faults`` by kind and the
+    ``observations_rejected`` by the planner's tracker.
     """
 
     time: NDArray[np.float64]
