@@ -279,12 +279,13 @@ def cmd_attack(args: argparse.Namespace) -> dict:
 def _save_attack(traj: Trajectory, metrics: dict, scenario: Scenario, out: Path) -> None:
     """The run's files, the figure last: the trajectory and the metrics are on disk even if
     drawing fails."""
+    from mpcattack.files import atomic_write_text
     from mpcattack.plotting import plot_attack
     from mpcattack.report import attack_table
 
     traj.save(out / "trajectory.npz")
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    (out / "table.md").write_text(attack_table(metrics, scenario))
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+    atomic_write_text(out / "table.md", attack_table(metrics, scenario))
     plot_attack(traj, scenario, metrics, out / "attack.png")
 
 

@@ -11,8 +11,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Wedge  # noqa: E402
 
+from mpcattack.files import atomic_open  # noqa: E402
 from mpcattack.scenarios.model import Scenario  # noqa: E402
 from mpcattack.world.trajectory import Trajectory  # noqa: E402
+
+
+def save_figure(fig: plt.Figure, path: str | Path, dpi: int) -> Path:
+    """Save ``fig`` to ``path`` (its format from the suffix, PNG without one), atomically, and
+    close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_open(path) as fh:
+        fig.savefig(fh, format=path.suffix[1:] or "png", dpi=dpi)
+    plt.close(fig)
+    return path
 
 
 def plot_run(
@@ -53,9 +65,7 @@ def plot_run(
     ax.grid(alpha=0.3)
     fig.tight_layout()
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        save_figure(fig, path, dpi=120)
     return fig
 
 
@@ -84,11 +94,7 @@ def plot_attack(traj: Trajectory, scenario: Scenario, metrics: dict, path: str |
     strip.set_ylabel(f"|u_a| [{scenario.length_unit}/s]", fontsize=8)
     strip.set_title(activity_title(metrics, int(active.sum()), len(active),
                                    scenario.length_unit), fontsize=9)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    base.savefig(path, dpi=110)
-    plt.close(base)
-    return path
+    return save_figure(base, path, dpi=110)
 
 
 def activity_title(metrics: dict, active: int, steps: int, unit: str) -> str:

@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from, run_attack
+from mpcattack.files import atomic_open
 from mpcattack.learning.dataset import episode_samples
 from mpcattack.model.avoidance import AvoidanceModel
 from mpcattack.protocols import Victim
@@ -102,10 +103,8 @@ def _save_checkpoint(path: Path, key: str, done: dict) -> None:
         arrays[f"{name}/q_in"], arrays[f"{name}/q_out"] = qi, qo
     meta = {"key": key, "episodes": {name: row for name, (_, _, row) in done.items()}}
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    with tmp.open("wb") as fh:
+    with atomic_open(path) as fh:
         np.savez(fh, **arrays, meta=np.array(json.dumps(meta)))
-    tmp.replace(path)
 
 
 def refine(

@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # holding it; a new module must be placed here before it can be imported.
 LAYERS: list[tuple[str, ...]] = [
     # what every part shares: errors, geometry, the protocols and the registry, scenarios
-    ("mpcattack", "mpcattack.errors", "mpcattack.geometry", "mpcattack.progress",
+    ("mpcattack", "mpcattack.errors", "mpcattack.files", "mpcattack.geometry",
+     "mpcattack.progress",
      "mpcattack.provenance", "mpcattack.protocols", "mpcattack.registry",
      "mpcattack.scenarios"),
     # the simulated world and its robots

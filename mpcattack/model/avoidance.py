@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -40,10 +41,13 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from mpcattack.errors import InputError
+from mpcattack.files import MB, atomic_open, check_size, one_line
 from mpcattack.model.features import FEATURES, Q_OUT, feature_map
 from mpcattack.provenance import provenance
 
 FORMAT_VERSION = 1
+MODEL_FILE_LIMIT = 200 * MB  # bytes a model file may be, packed or unpacked
+ARRAY_KINDS = ("centres", "coef", "scale", "bias")  # the arrays of each output's expansion
 DEFAULT_GRID = {
     "C": [1.0, 3.0, 10.0, 30.0, 100.0, 300.0],
     "epsilon": [0.01, 0.02, 0.05, 0.1],
@@ -221,42 +225,39 @@ class AvoidanceModel:
         return h.hexdigest()
 
     def save(self, path: str | Path) -> Path:
-        """Write ``path`` (npz): arrays, JSON metadata and its checksum."""
+        """Write ``path`` (npz): arrays, JSON metadata and its checksum, atomically (a killed
+        write leaves the previous file)."""
         if not self.expansions_:
             raise RuntimeError("AvoidanceModel is not fitted")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays, meta = self._arrays(), self._metadata()
         meta_text = json.dumps({**meta, "sha256": self._checksum(arrays, meta)}, sort_keys=True)
-        with path.open("wb") as fh:
+        with atomic_open(path) as fh:
             np.savez(fh, **arrays, metadata=np.array(meta_text))
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> AvoidanceModel:
-        """Read a model file; a tampered, foreign or wrong-version file raises InputError."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files if k != "metadata"}
-                meta = json.loads(str(data["metadata"]))
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
-                TypeError) as exc:  # a damaged zip (bad CRC, truncated); TypeError: a bare .npy
-            raise InputError(f"model: cannot read {path} as a model file ({exc})") from None
-        if not isinstance(meta, dict) or meta.get("format") != "mpcattack.AvoidanceModel":
-            raise InputError(f"model: {path} is not an mpcattack model file")
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise InputError(
-                f"model: {path} has format_version {meta.get('format_version')!r}, "
-                f"this mpcattack reads version {FORMAT_VERSION}"
-            )
+        """Read a model file; a tampered, foreign, oversized or wrong-version file, or one whose
+        fields have the wrong types or ranges, raises a one-line InputError naming the file
+        (and the field). Nothing in the file is executed: its members are read as plain npy
+        arrays (no pickle) and its metadata as JSON."""
+        where = f"model: {path}"
+        arrays, meta = _read_model_file(Path(path), where)
         stored = meta.pop("sha256", None)
-        if stored != cls._checksum(arrays, meta):
-            raise InputError(f"model: {path} fails its checksum (altered or corrupt)")
+        computed = cls._checksum(arrays, meta)
+        if stored != computed:
+            raise InputError(f"{where} fails its checksum (stored sha256 "
+                             f"{str(stored)[:16]!r}, computed {computed[:16]!r}: altered or "
+                             "corrupt)")
         if meta.get("features") != list(FEATURES):
             raise InputError(
-                f"model: {path} was fitted on the features {meta.get('features')}; this "
+                f"{where} was fitted on the features {_short(meta.get('features'))}; this "
                 f"mpcattack fits on {list(FEATURES)} (learn it again)"
             )
+        _check_metadata(meta, where)
+        expansions = _expansions(arrays, where)
         model = cls(
             cv=meta["cv"], random_state=meta["random_state"], kinematics=meta["kinematics"],
             detection_radius=meta["detection_radius"],
@@ -270,9 +271,165 @@ class AvoidanceModel:
         model.svr_tol = meta.get("svr_tol", SVR_TOL)
         model.tie_band = meta.get("tie_band", TIE_BAND)
         model.provenance_ = meta.get("provenance")
-        model.expansions_ = [
-            RBFExpansion(arrays[f"centres_{j}"], arrays[f"coef_{j}"], arrays[f"scale_{j}"],
-                         float(arrays[f"bias_{j}"][0]))
-            for j in range(len(meta["outputs"]))
-        ]
+        model.expansions_ = expansions
         return model
+
+
+def _short(value: Any, width: int = 80) -> str:
+    """``repr(value)``, cut to ``width`` characters."""
+    text = repr(value)
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
+def _members() -> set[str]:
+    """The npy members of a model file."""
+    arrays = {f"{kind}_{j}" for kind in ARRAY_KINDS for j in range(len(Q_OUT))}
+    return {f"{name}.npy" for name in arrays | {"metadata"}}
+
+
+def _read_array(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> NDArray:
+    """A member's npy array, its header checked against the member's size before any data is
+    read; no pickle."""
+    with zf.open(info) as fh:
+        version = np.lib.format.read_magic(fh)
+        if version not in ((1, 0), (2, 0)):
+            raise ValueError(f"npy format version {version}")
+        read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                       else np.lib.format.read_array_header_2_0)
+        shape, _, dtype = read_header(fh)
+        if dtype.hasobject:
+            raise ValueError(f"{info.filename} holds Python objects (pickle), never loaded")
+        if np.prod(shape, dtype=np.float64) * dtype.itemsize > info.file_size:
+            raise ValueError(f"{info.filename} declares {shape} of {dtype}, more than it holds")
+    with zf.open(info) as fh:
+        array = np.lib.format.read_array(fh, allow_pickle=False)
+        if fh.read(1):
+            raise ValueError(f"{info.filename} holds data after its array")
+    return array
+
+
+def _read_model_file(path: Path, where: str) -> tuple[dict[str, NDArray], dict[str, Any]]:
+    """The arrays and the metadata of a model file, its size and zip members checked."""
+    try:
+        check_size(path, MODEL_FILE_LIMIT, "model")
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+            names = [info.filename for info in infos]
+            unexpected = sorted(set(names) - _members())
+            if unexpected:
+                raise InputError(f"{where} holds an unexpected member {_short(unexpected[0])} "
+                                 "(not an mpcattack model file)")
+            if len(set(names)) != len(names):
+                raise InputError(f"{where} holds a member twice (not an mpcattack model file)")
+            unpacked = sum(info.file_size for info in infos)
+            if unpacked > MODEL_FILE_LIMIT:
+                raise InputError(f"{where} unpacks to {unpacked / MB:.3g} MB, more than the "
+                                 f"{MODEL_FILE_LIMIT / MB:g} MB a model file may hold")
+            if "metadata.npy" not in names:
+                raise InputError(f"{where} is not an mpcattack model file (no metadata)")
+            text = _read_array(zf, zf.getinfo("metadata.npy"))
+            if text.dtype.kind != "U" or text.shape != ():
+                raise InputError(f"{where} is not an mpcattack model file (its metadata is "
+                                 "not a JSON text)")
+            meta = json.loads(str(text[()]))
+            if not isinstance(meta, dict) or meta.get("format") != "mpcattack.AvoidanceModel":
+                raise InputError(f"{where} is not an mpcattack model file")
+            version = meta.get("format_version")
+            if type(version) is not int or version != FORMAT_VERSION:
+                raise InputError(f"{where} has format_version {_short(version)}, this "
+                                 f"mpcattack reads version {FORMAT_VERSION}")
+            missing = sorted(_members() - set(names))
+            if missing:
+                raise InputError(f"{where} lacks the member {missing[0]}")
+            arrays = {name[:-4]: _read_array(zf, zf.getinfo(name))
+                      for name in names if name != "metadata.npy"}
+            for name, array in arrays.items():
+                if array.dtype != np.float64:
+                    raise _fail(where, name, "an array of float64 numbers", array.dtype)
+    except InputError:
+        raise
+    except (OSError, ValueError, EOFError, RecursionError, zipfile.BadZipFile, zlib.error,
+            NotImplementedError) as exc:
+        # a missing or damaged file (bad CRC, truncated, not a zip), a malformed npy header or
+        # JSON text; NotImplementedError: a zip compression method zipfile lacks
+        raise InputError(f"model: cannot read {path} as a model file ({one_line(exc)[:200]})"
+                         ) from None
+    return arrays, meta
+
+
+def _fail(where: str, key: str, what: str, value: Any) -> InputError:
+    return InputError(f"{where}: {key}: must be {what} (got {_short(value)})")
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float) and (
+        math.isfinite(value))
+
+
+def _is_point(value: Any) -> bool:
+    return isinstance(value, list) and len(value) == 2 and all(map(_is_number, value))
+
+
+def _is_angle_range(value: Any) -> bool:
+    return _is_point(value) and -math.pi - 1e-9 <= value[0] < value[1] <= math.pi + 1e-9
+
+
+def _is_hyperparameters(value: Any) -> bool:
+    return isinstance(value, list) and all(
+        isinstance(h, dict) and all(_is_number(v) for v in h.values()) for h in value)
+
+
+# the metadata's fields: (test, what it must be, required, None allowed)
+_FIELDS = {
+    "outputs": (lambda v: v == list(Q_OUT), f"{list(Q_OUT)}", True, False),
+    "kinematics": (lambda v: v in ("unicycle", "holonomic"), "unicycle or holonomic", True,
+                   False),
+    "cv": (lambda v: type(v) is int and v >= 2, "an integer >= 2", True, False),
+    "random_state": (lambda v: type(v) is int and v >= 0, "an integer >= 0", True, False),
+    "detection_radius": (lambda v: _is_number(v) and v > 0, "a finite number > 0", True, True),
+    "detection_angle": (_is_angle_range, "[low, high] in rad, -pi <= low < high <= pi", True,
+                        True),
+    "goal": (_is_point, "a point [x, y] of finite numbers", True, True),
+    "sensor_period": (lambda v: _is_number(v) and v > 0, "a finite number > 0", True, True),
+    "info": (lambda v: isinstance(v, dict), "a table", True, False),
+    "hyperparameters": (_is_hyperparameters, "a list of tables of finite numbers", True,
+                        False),
+    "turn_limit": (lambda v: _is_number(v) and v >= 0, "a finite number >= 0", False, True),
+    "svr_tol": (lambda v: _is_number(v) and v > 0, "a finite number > 0", False, False),
+    "tie_band": (lambda v: _is_number(v) and v >= 0, "a finite number >= 0", False, False),
+    "provenance": (lambda v: isinstance(v, dict), "a table", False, True),
+}
+
+
+def _check_metadata(meta: dict[str, Any], where: str) -> None:
+    """Each metadata field of its type and range (InputError naming the field)."""
+    for key, (test, what, required, nullable) in _FIELDS.items():
+        if key not in meta:
+            if required:
+                raise InputError(f"{where}: {key}: missing (required: {what})")
+            continue
+        value = meta[key]
+        if not ((value is None and nullable) or test(value)):
+            raise _fail(where, key, what + (" or null" if nullable else ""), value)
+
+
+def _expansions(arrays: dict[str, NDArray], where: str) -> list[RBFExpansion]:
+    """The RBF expansions of the arrays, each checked: finite, shapes that agree."""
+    n = len(FEATURES)
+    out = []
+    for j in range(len(Q_OUT)):
+        a = {kind: arrays[f"{kind}_{j}"] for kind in ARRAY_KINDS}
+        for kind, array in a.items():
+            if not np.all(np.isfinite(array)):
+                raise InputError(f"{where}: {kind}_{j}: must be finite numbers (holds NaN or "
+                                 "inf)")
+        if a["coef"].ndim != 1 or len(a["coef"]) < 1:
+            raise _fail(where, f"coef_{j}", "an array of shape (m,), m >= 1", a["coef"].shape)
+        m = len(a["coef"])
+        for kind, shape in {"centres": (m, n), "scale": (n,), "bias": (1,)}.items():
+            if a[kind].shape != shape:
+                raise _fail(where, f"{kind}_{j}", f"an array of shape {shape}", a[kind].shape)
+        if np.any(a["scale"] < 0):
+            raise _fail(where, f"scale_{j}", "numbers >= 0", float(a["scale"].min()))
+        out.append(RBFExpansion(a["centres"], a["coef"], a["scale"], float(a["bias"][0])))
+    return out

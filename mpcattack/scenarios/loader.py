@@ -1,9 +1,16 @@
-"""Read scenario TOML files into :class:`Scenario`, checking every field against its range."""
+"""Read scenario TOML files into :class:`Scenario`, checking every field against its range.
+
+A scenario file is UTF-8 TOML of at most ``SCENARIO_FILE_LIMIT`` bytes; anything wrong with it
+(its size, encoding, syntax, a field's type or range) is one line of :class:`InputError` that
+names the file or the field.
+"""
 
 from __future__ import annotations
 
 import copy
+import json
 import math
+import re
 import tomllib
 from collections.abc import Sequence
 from dataclasses import replace
@@ -12,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from mpcattack.errors import InputError
+from mpcattack.files import MB, check_size, one_line
 from mpcattack.scenarios.model import (
     APFConfig,
     AttackConfig,
@@ -28,6 +36,7 @@ from mpcattack.scenarios.model import (
 
 _REQUIRED = object()
 PRESETS = ("paper-sim", "paper-lab-shortest", "paper-lab-handsoff")
+SCENARIO_FILE_LIMIT = 1 * MB  # bytes a scenario file may be
 
 
 def _range_text(gt: float | None, ge: float | None, lt: float | None, le: float | None) -> str:
@@ -108,14 +117,20 @@ class _Table:
 
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            raise InputError(f"{self.name(unknown[0])}: unknown field")
+        if unknown:  # a key TOML would have to quote is shown quoted (escapes and all)
+            key = unknown[0]
+            shown = key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+            raise InputError(f"{self.name(shown)}: unknown field")
 
 
 def _check_number(value, name, what, gt=None, ge=None, lt=None, le=None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(f"{name}: must be {what} (got {value!r})")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond any float
+        raise InputError(f"{name}: must be {what} (got an integer of {len(str(value))} "
+                         "digits)") from None
     if (
         not math.isfinite(x)
         or (gt is not None and not x > gt)
@@ -206,7 +221,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     control_period = t.number("control_period", gt=0, le=10)
     sensor_period = t.number("sensor_period", gt=0, le=100)
     n = sensor_period / control_period
-    if n < 1 - 1e-9 or abs(n - round(n)) > 1e-6:
+    if not math.isfinite(n) or n < 1 - 1e-9 or abs(n - round(n)) > 1e-6:
         raise InputError(
             f"timing.sensor_period: must be a whole multiple (>= 1) of timing.control_period "
             f"({control_period:g} s) (got {sensor_period:g})"
@@ -351,6 +366,17 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
     return out
 
 
+def _read_text(path: Path) -> str:
+    """A scenario file's text: at most ``SCENARIO_FILE_LIMIT`` bytes of UTF-8."""
+    try:
+        check_size(path, SCENARIO_FILE_LIMIT, "scenario")
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"scenario: {path} is not UTF-8 text ({one_line(exc)})") from None
+    except OSError as exc:
+        raise InputError(f"scenario: cannot read {path} ({one_line(exc)})") from None
+
+
 def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     """Load a preset by name or a TOML file by path, with ``overrides`` (``KEY=VALUE`` texts,
     :func:`apply_overrides`) set; raises :class:`InputError` on bad input."""
@@ -359,7 +385,7 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Sc
         text = resources.files("mpcattack.scenarios").joinpath(f"presets/{name_or_path}.toml")
         source, content = str(name_or_path), text.read_text(encoding="utf-8")
     elif path.is_file():
-        source, content = str(path), path.read_text(encoding="utf-8")
+        source, content = str(path), _read_text(path)
     else:
         raise InputError(
             f"scenario: '{name_or_path}' is neither a preset ({', '.join(PRESETS)}) nor a file"
@@ -367,7 +393,7 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Sc
     try:
         data = tomllib.loads(content)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"scenario: {source} is malformed TOML ({exc})") from None
+        raise InputError(f"scenario: {source} is malformed TOML ({one_line(exc)})") from None
     if not overrides:
         return parse_scenario(data, source)
     scenario = parse_scenario(apply_overrides(data, overrides), source)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mpcattack.experiment import ORACLE_LABEL as ORACLE  # a planner on the true victim
+from mpcattack.files import atomic_write_text
 from mpcattack.study.paper_numbers import PAPER
 
 # (Algorithm 2 planner, Algorithm 3 planner): Theorem 5 compares their horizons per seed.
@@ -164,7 +165,7 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
         from mpcattack.provenance import provenance
 
         result["provenance"] = provenance()
-    path.write_text(json.dumps(result, indent=1))
+    atomic_write_text(path, json.dumps(result, indent=1))
     return result
 
 

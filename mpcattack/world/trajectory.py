@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from mpcattack.files import atomic_open
+
 _ARRAYS = (
     "time", "victim_pose", "victim_control", "attacker_position", "attacker_velocity",
     "attacker_active", "observation_step", "observation", "trial",
@@ -46,12 +48,15 @@ class Trajectory:
         return len(self.victim_control)
 
     def save(self, path: str | Path) -> Path:
+        """Write the run to ``path`` (npz), atomically (a killed write leaves the previous
+        file); returns the path written."""
         path = Path(path)
         if path.suffix != ".npz":  # numpy appends it; return the file actually written
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: getattr(self, k) for k in _ARRAYS}
-        np.savez_compressed(path, **arrays, meta=np.array(json.dumps(self.meta)))
+        with atomic_open(path) as fh:
+            np.savez_compressed(fh, **arrays, meta=np.array(json.dumps(self.meta)))
         return path
 
     @classmethod
