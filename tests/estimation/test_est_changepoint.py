@@ -39,3 +39,16 @@ def test_bad_input_names_the_argument(kwargs, match):
     args = {"positions": _record(30.0, (0.0, 0.004), 0.01, np.random.default_rng(2)), **kwargs}
     with pytest.raises(ValueError, match=match):
         onset_changepoint(**args)
+
+
+def test_missing_rows_are_fitted_at_their_own_times():
+    """A noise-free record with its onset at 30.25: every third row missing (NaN), the fit
+    on the others at their times finds the same onset; a record without 4 rows is refused."""
+    z = _record(30.25, (-0.002, 0.004), 0.0, np.random.default_rng(0), n=50)
+    assert onset_changepoint(z, n_ref=10) == 30.25
+    gappy = z.copy()
+    gappy[1::3] = np.nan
+    assert onset_changepoint(gappy, n_ref=10) == 30.25
+    gappy[3:] = np.nan
+    with pytest.raises(ValueError, match="^positions: expected at least 4 non-missing rows"):
+        onset_changepoint(gappy, n_ref=2)
