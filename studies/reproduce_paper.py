@@ -67,7 +67,7 @@ def page(table: list[paper.Row], figures: dict[str, Path], doc: Path, command: s
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", nargs="+", default=["0-19"], help="attack seeds, e.g. 0-19")
+    p.add_argument("--seeds", nargs="+", default=["0-9"], help="attack seeds, e.g. 0-19")
     p.add_argument("--learn-seeds", nargs="+", default=["0-4"],
                    help="seeds of the lab learning rows")
     p.add_argument("--jobs", type=int, default=2, help="processes (joblib; and each learn's "
