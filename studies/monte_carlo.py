@@ -32,8 +32,9 @@ from pathlib import Path
 from mpcattack.cli import check_output
 from mpcattack.errors import InputError
 from mpcattack.experiment import parse_seeds
-from mpcattack.registry import planner_names
+from mpcattack.registry import make_planner, planner_names
 from mpcattack.study import montecarlo
+from mpcattack.study.compare import options_by_planner
 from mpcattack.study.execution import run_tasks
 from mpcattack.study.layouts import KINDS, draw_layouts
 from mpcattack.study.store import ResultStore
@@ -82,6 +83,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--base", default="paper-sim", help="the preset the layouts vary")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    dest="overrides", help="change a scenario field in every layout")
+    p.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="an option for every planner, or PLANNER:KEY=VALUE for one (repeatable; "
+                        "VALUE read as JSON), e.g. mpc-p1:codegen=false")
     p.add_argument("--jobs", type=_number(int, 1), default=1, help="parallel processes")
     p.add_argument("--dask", default=None, metavar="local|ADDRESS",
                    help="run the cells on Dask: a local cluster of --jobs workers, or the "
@@ -95,6 +99,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     if wrong:
         raise InputError(f"--planners: unknown or repeated {', '.join(sorted(set(wrong)))} "
                          f"(registered: {', '.join(known)})")
+    options = options_by_planner(args.planner_option, args.planners)
+    for planner in args.planners:  # an option a planner does not take fails here, not per run
+        try:
+            make_planner(planner, (0.0, 0.0), **options[planner])
+        except InputError as exc:
+            raise InputError(f"--planner-option {planner}: {str(exc).lstrip('-')}") from None
     check_output("--out", args.out, folder=True)
     if args.doc is not None:
         check_output("--doc", args.doc)
@@ -106,7 +116,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         layout.scenario(args.overrides)
     args.study = montecarlo.Study(tuple(layouts), tuple(seeds), tuple(args.planners),
                                   tuple(dict.fromkeys(PREDICTOR[p] for p in args.predictors)),
-                                  tuple(args.overrides))
+                                  tuple(args.overrides), options)
     return args
 
 

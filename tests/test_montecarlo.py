@@ -187,3 +187,23 @@ def test_summary_counts_intervals_and_pairs(tmp_path):
     paths = montecarlo.write_figures(rows, tmp_path)
     assert [p.name for p in paths] == list(montecarlo.FIGURES)
     assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_planner_options_reach_the_runs_and_the_key(monkeypatch):
+    """A cell's planner options are passed to that planner's runs only and change the cell's
+    key; a cell without options keeps the key it had before options existed."""
+    layout = draw_layouts(2, seed=0)[1]
+    plain = Cell(layout, 0, ("sampling-shortest", "mpc-p1"), ("learned",), SMALL)
+    assert "planner_options" not in plain.config()
+    tuned = Cell(layout, 0, plain.planners, plain.predictors, SMALL,
+                 {"mpc-p1": {"codegen": False}})
+    assert tuned.key != plain.key
+    seen = []
+
+    def fake_run_attack(scenario, victim, planner, knowledge, trap, seed, planner_options):
+        seen.append((planner, planner_options))
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(montecarlo, "run_attack", fake_run_attack)
+    run_cell(tuned)
+    assert seen == [("sampling-shortest", {}), ("mpc-p1", {"codegen": False})]

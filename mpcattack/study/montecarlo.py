@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,13 +43,15 @@ FIGURES = ("ecdf-path-ratio.png", "box-active-ratio.png")
 @dataclass(frozen=True)
 class Cell:
     """One layout learned with ``learn_seed`` and attacked by each of ``planners`` with each
-    of ``predictors`` (PREDICTORS); ``overrides``: further scenario ``KEY=VALUE`` changes."""
+    of ``predictors`` (PREDICTORS); ``overrides``: further scenario ``KEY=VALUE`` changes;
+    ``options``: each planner's options (``make_planner`` keywords), by planner name."""
 
     layout: Layout
     learn_seed: int
     planners: tuple[str, ...]
     predictors: tuple[str, ...] = ("learned",)
     overrides: tuple[str, ...] = ()
+    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     @property
     def attack_seed(self) -> int:
@@ -59,9 +61,11 @@ class Cell:
 
     def config(self) -> dict[str, Any]:
         """Everything the cell's rows depend on (hashed into its key and config_hash)."""
-        return {"layout": asdict(self.layout), "learn_seed": self.learn_seed,
-                "planners": list(self.planners), "predictors": list(self.predictors),
-                "overrides": list(self.overrides)}
+        config = {"layout": asdict(self.layout), "learn_seed": self.learn_seed,
+                  "planners": list(self.planners), "predictors": list(self.predictors),
+                  "overrides": list(self.overrides)}
+        options = {p: dict(o) for p, o in self.options.items() if o}
+        return {**config, "planner_options": options} if options else config
 
     @property
     def key(self) -> str:
@@ -78,11 +82,12 @@ class Study:
     planners: tuple[str, ...]
     predictors: tuple[str, ...] = ("learned",)
     overrides: tuple[str, ...] = ()
+    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def tasks(self) -> list[Task]:
         """One task per cell, keyed by the cell's key, its payload the Cell (for run_cell)."""
-        cells = (Cell(layout, seed, self.planners, self.predictors, self.overrides)
-                 for layout in self.layouts for seed in self.learn_seeds)
+        cells = (Cell(layout, seed, self.planners, self.predictors, self.overrides,
+                      self.options) for layout in self.layouts for seed in self.learn_seeds)
         return [Task(cell.key, cell) for cell in cells]
 
 
@@ -134,7 +139,9 @@ def run_cell(cell: Cell) -> list[dict]:
                                  knowledge_from(model, scenario, oracle=True,
                                                 victim=make_victim(layout.kind)))
                     metrics = run_attack(scenario, make_victim(layout.kind), planner,
-                                         knowledge, layout.trap, seed=cell.attack_seed).metrics
+                                         knowledge, layout.trap, seed=cell.attack_seed,
+                                         planner_options=dict(cell.options.get(planner, {}))
+                                         ).metrics
                     row.update({k: metrics[k] for k in METRICS})
                 except Exception as exc:  # one failed run must not cost the cell's others
                     row["error"] = _message(exc)
@@ -305,6 +312,8 @@ def report(rows: Sequence[Mapping], study: Study, summary: Sequence[Mapping],
         f"learning seeds {', '.join(map(str, study.learn_seeds))} = {len(cells)} cells, "
         f"{len(rows)} runs" + (f"; scenario changes {', '.join(study.overrides)}"
                                if study.overrides else "")
+        + "".join(f"; {p} with " + ", ".join(f"{k}={v!r}" for k, v in o.items())
+                  for p, o in study.options.items() if o)
         + ". In each cell f^ is learned once (Algorithm 1, unscored; median "
         f"{_fmt(learn)} s), then every planner attacks the cell's trap with it, all with the "
         f"cell's seed. {versions}.", "",
