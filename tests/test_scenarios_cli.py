@@ -177,7 +177,7 @@ BAD = {
     ),
     "unknown_victim": (
         lambda t: ["paper-sim", "--victim", "zigzag"],
-        ["victim", "dwa, apf or module:Class", "zigzag"],
+        ["victim", "dwa, apf, socialforce or module:Class", "zigzag"],
     ),
     "malformed_toml": (
         lambda t: _edit(t, "[timing]", "[timing"),
