@@ -51,7 +51,8 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         dest="overrides", help="change one field of the scenario (repeatable), "
                         "e.g. victim.obstacle_memory=1.0")
-    parser.add_argument("--victim", default=None, help="dwa, apf or module:Class "
+    parser.add_argument("--victim", default=None,
+                        help="a registered victim (dwa, apf, socialforce) or module:Class "
                         "(default: the scenario's victim kind)")
     parser.add_argument("--planners", nargs="+", default=["sampling-shortest",
                                                           "sampling-handsoff"])

@@ -34,7 +34,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("excitation", help="the -excitation.npz file written by mpcattack learn")
     p.add_argument("--scenario", default="paper-sim")
-    p.add_argument("--victim", default=None, help="dwa or apf (default: the scenario's kind)")
+    p.add_argument("--victim", default=None,
+                   help="a registered victim or module:Class (default: the scenario's kind)")
     p.add_argument("--bearing-step", type=float, default=15.0, help="deg per bearing band")
     args = p.parse_args()
     try:

@@ -46,7 +46,8 @@ from mpcattack.study.sensor_faults import (
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-sim")
-    parser.add_argument("--victim", default=None, help="dwa, apf or module:Class "
+    parser.add_argument("--victim", default=None,
+                        help="a registered victim (dwa, apf, socialforce) or module:Class "
                         "(default: the scenario's victim kind)")
     parser.add_argument("--cells", nargs="+", default=["dropout=0"],
                         help="KEY=VALUE[,KEY=VALUE...] per cell, e.g. dropout=0.1 "
