@@ -3,13 +3,15 @@
 From noisy position samples (n, 2) taken every ``dt`` seconds: the paper's finite differences
 (eq. 10), Kalman trackers for holonomic (linear KF) and unicycle (UKF) victims with an RTS
 smoother and an innovation (NIS) gate against outliers, the steady-state gain via
-``control.dlqe``, the least-squares goal estimate of Theorem 1, and the detection-range
-inference of Algorithm 1 (lines 2-10). Angles are radians, lengths are the caller's unit.
-Depends on numpy, scipy, filterpy and control only.
+``control.dlqe``, the least-squares goal estimate of Theorem 1 (and from one straight track
+and a prior), the detection-range inference of Algorithm 1 (lines 2-10), and a CUSUM test for a mean
+shift in whitened residuals at a bounded false-alarm rate. Angles are radians, lengths are the
+caller's unit. Depends on numpy, scipy, filterpy and control only.
 """
 
 from estimation._tracker import Tracker
 from estimation.changepoint import onset_changepoint
+from estimation.cusum import Cusum, cusum_alarms, whiten
 from estimation.detection import (
     HeadingTest,
     ReactionOnset,
@@ -21,12 +23,13 @@ from estimation.detection import (
 )
 from estimation.differences import MotionDifferences, finite_difference
 from estimation.gating import gate_threshold, nis
-from estimation.goal import GoalEstimate, TrackFit, estimate_goal
+from estimation.goal import GoalEstimate, TrackFit, estimate_goal, goal_on_track
 from estimation.kalman import ConstantVelocityKF, model_matrices, steady_state_gain
 from estimation.unicycle import UnicycleUKF, unicycle_step
 
 __all__ = [
     "ConstantVelocityKF",
+    "Cusum",
     "GoalEstimate",
     "HeadingTest",
     "MotionDifferences",
@@ -34,9 +37,11 @@ __all__ = [
     "TrackFit",
     "Tracker",
     "UnicycleUKF",
+    "cusum_alarms",
     "detect_reaction_onset",
     "estimate_goal",
     "finite_difference",
+    "goal_on_track",
     "gate_threshold",
     "heading_test",
     "infer_detection_angles",
@@ -47,4 +52,5 @@ __all__ = [
     "reaction_onset",
     "steady_state_gain",
     "unicycle_step",
+    "whiten",
 ]

@@ -3,6 +3,7 @@ filter, smoother."""
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -146,6 +147,21 @@ class Tracker(ABC):
         if self._initialized:
             self._engine.predict()
             self._normalize()
+
+    def prediction_covariance(self, steps: int, process_noise: bool = True
+                              ) -> NDArray[np.float64]:
+        """Covariance (dim_x, dim_x) of the state predicted ``steps`` sample periods ahead of
+        the current estimate, the tracker left as it is; ``process_noise=False``: the current
+        uncertainty carried forward by the motion model alone (Q taken as 0)."""
+        steps = _checks.integer(steps, "steps", minimum=0)
+        if not self._initialized:
+            raise ValueError("steps: the prediction needs an initialised tracker")
+        engine = copy.deepcopy(self._engine)
+        if not process_noise:
+            engine.Q = np.zeros_like(engine.Q)
+        for _ in range(steps):
+            engine.predict()
+        return np.array(engine.P, dtype=float)
 
     def innovation(self, z: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Innovation ``y = z - x[:2]`` (2,) of the position ``z`` against the current

@@ -210,3 +210,22 @@ def _fit_track(points: NDArray[np.float64], order: int, robust: bool, name: str)
         n_points=n,
         gram_inverse=np.linalg.inv(X.T @ X),
     )
+
+
+def goal_on_track(positions: ArrayLike, prior: ArrayLike) -> NDArray[np.float64]:
+    """The goal (2,) of a robot that drives straight toward it, from one straight track of
+    noisy positions (n, 2) (n >= 3, in the order driven; NaN rows skipped): on the track's
+    total least-squares line (Theorem 1's track fit), the point closest to ``prior`` (2,), the
+    goal believed before. One track gives the goal's direction only; its distance along the
+    line comes from the prior (two or more tracks: :func:`estimate_goal`). Raises
+    ``ValueError`` when the points do not spread along a direction.
+    """
+    p = _checks.as_points(positions, "positions", allow_missing=True)
+    p = p[~np.isnan(p[:, 0])]
+    if len(p) < 3:
+        raise ValueError(f"positions: need at least three rows without NaN, got {len(p)}")
+    g0 = np.asarray(prior, dtype=float).reshape(-1)
+    if g0.shape != (2,) or not np.isfinite(g0).all():
+        raise ValueError(f"prior: expected a finite point (2,), got {prior!r}")
+    fit = _fit_track(p, 1, False, "positions")
+    return fit.centroid + float((g0 - fit.centroid) @ fit.direction) * fit.direction

@@ -56,6 +56,14 @@ class Victim(Protocol):
         """
 
 
+@runtime_checkable
+class ChangingVictim(Victim, Protocol):
+    """A victim whose goal or limits can change during a run (``victim.change_time``)."""
+
+    def change(self, config: VictimConfig) -> None:
+        """Take the goal and limits of ``config`` from now on, keeping the run's state."""
+
+
 # ---- planners -------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Observation:
@@ -85,6 +93,7 @@ class Knowledge:
     model: Any = None  # f^, the learned avoidance model
     oracle: bool = False
     predictor: Any = None  # replaces the surrogate's one-step prediction (VictimOracle: studies)
+    max_speed: float | None = None  # the victim's top speed, length/s (None: as f^ learned it)
 
 
 @dataclass
@@ -106,7 +115,11 @@ class PlannerStats:
     ``strays`` of the macro-action planner, and the MPC planners' ``solver_timeouts`` (solves
     stopped by the time limit), ``solver_iteration_caps`` (solves stopped at the iteration
     cap) and ``fallback_moves`` (the fallback moves made, by kind: ``shifted``, the previous
-    plan one instant on; ``sampled``, Algorithm 2's move; ``hold``, standing still).
+    plan one instant on; ``sampled``, Algorithm 2's move; ``hold``, standing still). With
+    ``attack.detect_mismatch`` (``planners.mismatch``): ``mismatch_alarms`` the CUSUM's
+    alarms, ``mismatch_alarm_step`` the control step of the first (None: none),
+    ``goal_reestimates`` and ``speed_reestimates`` the re-estimates that changed the goal or
+    the top speed planned with, and ``goal_estimate`` the goal planned with at the end.
     """
 
     attack_start: int | None = None
@@ -127,14 +140,23 @@ class PlannerStats:
     solver_timeouts: int | None = None
     solver_iteration_caps: int | None = None
     fallback_moves: dict[str, int] | None = None
+    mismatch_alarms: int | None = None
+    mismatch_alarm_step: int | None = None
+    goal_reestimates: int | None = None
+    speed_reestimates: int | None = None
+    goal_estimate: list[float] | None = None
 
     OPTIONAL = ("no_descent", "idle_decisions", "iterations_median", "active_decisions",
                 "escort_decisions", "replans", "strays", "solver_timeouts",
-                "solver_iteration_caps", "fallback_moves")
+                "solver_iteration_caps", "fallback_moves", "mismatch_alarms",
+                "goal_reestimates", "speed_reestimates", "goal_estimate")
 
     def counters(self) -> dict[str, Any]:
-        """``turn_radius`` and the optional counters the planner keeps, in metrics order."""
+        """``turn_radius`` and the optional counters the planner keeps, in metrics order
+        (``mismatch_alarm_step`` with ``mismatch_alarms``, None when there was no alarm)."""
         kept = {k: getattr(self, k) for k in self.OPTIONAL if getattr(self, k) is not None}
+        if self.mismatch_alarms is not None:
+            kept["mismatch_alarm_step"] = self.mismatch_alarm_step
         return {**kept, "turn_radius": self.turn_radius}
 
 
@@ -177,5 +199,5 @@ class IdlePlanner:
         return PlannerStats()
 
 
-__all__ = ["AttackingPlanner", "IdlePlanner", "Kinematics", "Knowledge", "Observation",
-           "Planner", "PlannerStats", "Victim", "VictimState"]
+__all__ = ["AttackingPlanner", "ChangingVictim", "IdlePlanner", "Kinematics", "Knowledge",
+           "Observation", "Planner", "PlannerStats", "Victim", "VictimState"]

@@ -113,15 +113,17 @@ class Predictor(BatchPredictor):
     batch pursuit runs as compiled C (:mod:`mpcattack.model.codegen`). ``scenario`` with
     ``attack.predict_static_obstacles``: the victim also reacts to its static obstacles, which
     the attacker sees (the composite impact of :func:`mpcattack.model.surrogate.compose`); otherwise
-    to the attacker alone."""
+    to the attacker alone. ``max_speed`` (length/s): cap the predicted speed there (the
+    victim's re-estimated top speed; None: f^'s)."""
 
     def __init__(self, model: AvoidanceModel, sharpness: float = 20.0,
-                 codegen: bool = False, scenario: Scenario | None = None) -> None:
+                 codegen: bool = False, scenario: Scenario | None = None,
+                 max_speed: float | None = None) -> None:
         self.model, self.codegen = model, codegen
         statics, radius = None, 0.0
         if scenario is not None and scenario.attack.predict_static_obstacles:
             statics, radius = static_obstacles(scenario), scenario.attacker.radius
-        self.surrogate: Surrogate = to_casadi(model, sharpness, statics, radius)
+        self.surrogate: Surrogate = to_casadi(model, sharpness, statics, radius, max_speed)
         self._maps: dict[int, ca.Function] = {}
         self._pursuits: dict[tuple[int, int], ca.Function] = {}
         self._macros: dict[tuple[int, int], ca.Function] = {}
@@ -129,12 +131,13 @@ class Predictor(BatchPredictor):
     @classmethod
     def compressed(cls, model: AvoidanceModel, centres: int | None,
                    random_state: int = 0, codegen: bool = False,
-                   scenario: Scenario | None = None) -> Predictor:
+                   scenario: Scenario | None = None, max_speed: float | None = None
+                   ) -> Predictor:
         """Through ``model.compress(centres)`` when it has more support vectors per output
         than ``centres`` (the size the optimisation-based planners plan with); None: all."""
         if centres is not None and max(model.n_support_vectors) > centres:
             model = model.compress(centres, random_state=random_state)
-        return cls(model, codegen=codegen, scenario=scenario)
+        return cls(model, codegen=codegen, scenario=scenario, max_speed=max_speed)
 
     def pursue_offsets(self, pose: ArrayLike, vel: ArrayLike, attacker: ArrayLike,
                        offsets: ArrayLike, n: int, reach: float) -> NDArray[np.float64]:

@@ -104,7 +104,8 @@ def compose(theta: Any, base: tuple[Any, Any, Any],
 
 
 def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
-              statics: ArrayLike | None = None, attacker_radius: float = 0.0) -> Surrogate:
+              statics: ArrayLike | None = None, attacker_radius: float = 0.0,
+              max_speed: float | None = None) -> Surrogate:
     """CasADi functions of the learned model; ``sharpness`` = D^ / (sigmoid width).
 
     The gate is a product of half-plane sigmoids, which describes sectors up to 180 deg. An
@@ -117,6 +118,10 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
     obstacle: each obstacle is read through f^ as an attacker of ``attacker_radius`` at the
     same clearance, its impact is f^ there minus f^ with it at D^ on the same bearing, gated
     by the sector; ``q_out`` and ``gate`` stay the attacker's alone.
+
+    ``max_speed`` (length/s): the victim's top speed as re-estimated during an attack (a
+    victim that changed, ``planners.mismatch``); the predicted step is capped at
+    ``max_speed T~``. None: as f^ has it.
     """
     needed = ("detection_radius", "detection_angle", "goal", "sensor_period")
     missing = [name for name in needed if getattr(model, name) is None]
@@ -171,6 +176,8 @@ def to_casadi(model: AvoidanceModel, sharpness: float = 20.0,
         ds, turn, direction = compose(pose[2], (ds, turn, course), impacts, model.kinematics)
     else:  # pose[2] + course, added term by term (the same graph, so the same derivatives)
         direction = pose[2] + chord * gate * q[1] + (1 - gate) * free_turn
+    if max_speed is not None:
+        ds = ca.fmin(ds, max_speed * T)
     unit = ca.vertcat(ca.cos(direction), ca.sin(direction))
     next_pose = ca.vertcat(pose[:2] + ds * unit, pose[2] + turn)
     next_vel = ca.vertcat(ds / T, turn / T, (ds / T - vel[0]) / T)

@@ -48,6 +48,7 @@ from mpcattack.geometry import (
     wrap_angle,
 )
 from mpcattack.model.prediction import Predictor, from_body
+from mpcattack.planners.mismatch import MismatchMonitor, Reestimate
 from mpcattack.protocols import Knowledge, Observation, PlannerStats
 from mpcattack.scenarios.model import Scenario
 from mpcattack.tracking import VictimEstimate, VictimTracker
@@ -117,33 +118,20 @@ class AttackPlanner:
                    if getattr(knowledge, f) is None]
         if missing:
             raise InputError(f"knowledge: the attack needs {', '.join(missing)} (learn first)")
-        self.sc, self.knowledge = scenario, knowledge
+        self.sc = scenario
         self.rng = np.random.default_rng(self.seed)
         self.period = scenario.timing.sensor_period
         self.mu = scenario.attacker.max_speed
         self.eta = scenario.attacker.safety_distance
         self.reach = self.mu * self.period  # farthest move per decision
-        self.goal = np.asarray(knowledge.goal, dtype=float)
         self.radius = float(knowledge.detection_radius)
         self.alpha = tuple(float(a) for a in knowledge.detection_angle)
-        self.start = np.asarray(scenario.victim.start, dtype=float)  # watched, not learned
-        self.entry = entry_point(self.start, self.goal, self.trap)
-        self.d_te = float(np.hypot(*(self.trap - self.entry.position)))
-        # the surrogate's sector gate and go-to-goal fallback use what the planner knows (the
-        # true D, alpha, goal in oracle mode), not what the model file carries
-        self.model = replace(knowledge.model, detection_radius=self.radius,
-                             detection_angle=self.alpha, goal=tuple(self.goal))
-        self.predictor = knowledge.predictor or Predictor(self.model, scenario=scenario)
         self.tracker = VictimTracker(knowledge.model.kinematics, scenario)
         self.statics = np.array([[*o.position, o.radius] for o in scenario.obstacles],
                                 dtype=float).reshape(-1, 3)
-        u = (self.goal - self.start) / np.hypot(*(self.goal - self.start))
-        left = np.array([-u[1], u[0]])
-        self.track_dir = u
-        self.far = -left if float((self.trap - self.start) @ left) > 0 else left
         self.turn_radius: float | None = None  # under attack, learned (_choose_start)
         self.chosen_at = 0.0  # the victim's estimated speed when the start was last chosen
-        self._set_start(self.lead)
+        self._aim(knowledge, np.asarray(scenario.victim.start, dtype=float))
         self.command = np.zeros(2)
         self.phase = "wait" if self.start_rule == "entry" else "approach"
         self.attack_start: int | None = None if self.start_rule == "entry" else 0
@@ -153,18 +141,72 @@ class AttackPlanner:
         self.solver_failures = 0
         self.nonfinite_evaluations = 0
         self.fallback_moves = dict.fromkeys(FALLBACKS, 0)
+        self.monitor = (MismatchMonitor(scenario, knowledge.model.kinematics, self.radius,
+                                        self.alpha) if scenario.attack.detect_mismatch else None)
         self.on_reset()
+
+    def _aim(self, knowledge: Knowledge, start: NDArray[np.float64]) -> None:
+        """Plan with ``knowledge`` for a victim whose track toward its goal starts at ``start``
+        (2,): T_g, p_e, the start point p_s and the predictor."""
+        self.knowledge = knowledge
+        self.goal = np.asarray(knowledge.goal, dtype=float)
+        self.start = start  # watched, not learned
+        self.entry = entry_point(self.start, self.goal, self.trap)
+        self.d_te = float(np.hypot(*(self.trap - self.entry.position)))
+        # the surrogate's sector gate and go-to-goal fallback use what the planner knows (the
+        # true D, alpha, goal in oracle mode), not what the model file carries
+        self.model = replace(knowledge.model, detection_radius=self.radius,
+                             detection_angle=self.alpha, goal=tuple(self.goal))
+        self.predictor = knowledge.predictor or self.predictor_for()
+        u = (self.goal - self.start) / np.hypot(*(self.goal - self.start))
+        left = np.array([-u[1], u[0]])
+        self.track_dir = u
+        self.far = -left if float((self.trap - self.start) @ left) > 0 else left
+        self._set_start(self.lead)
+
+    def predictor_for(self, centres: int | None = None, compression_seed: int = 0,
+                      codegen: bool = False) -> Predictor:
+        """A predictor through what the planner knows: f^ with its D^, alpha^ and goal
+        (compressed to ``centres``, :meth:`Predictor.compressed`), capped at the victim's
+        top speed once it was re-estimated."""
+        return Predictor.compressed(self.model, centres, compression_seed, codegen=codegen,
+                                    scenario=self.sc, max_speed=self.knowledge.max_speed)
+
+    def adopt(self, change: Reestimate) -> None:
+        """Plan with what a re-estimate after a mismatch alarm changed of the victim: its goal
+        (T_g then starts where its new track began; a planner still waiting waits for the new
+        start point) and its top speed; the subclass rebuilds what it predicts with
+        (:meth:`on_knowledge`)."""
+        k = self.knowledge
+        knowledge = replace(k, goal=k.goal if change.goal is None else change.goal,
+                            max_speed=k.max_speed if change.max_speed is None
+                            else change.max_speed)
+        if self.phase == "wait":  # a planned start is chosen again
+            self.turn_radius, self.chosen_at = None, 0.0
+        self._aim(knowledge, self.start if change.goal is None else change.start)
+        self.on_knowledge()
 
     def on_reset(self) -> None:
         """Subclass hook: per-run state."""
 
+    def on_knowledge(self) -> None:
+        """Subclass hook: the knowledge changed during the run (:meth:`adopt`); rebuild what
+        was built from ``self.model`` or ``self.knowledge`` (``self.predictor`` is rebuilt)."""
+
     def stats(self) -> PlannerStats:
         """The run's counters; a subclass that keeps more adds them (``dataclasses.replace``)."""
+        m = self.monitor
+        watched = {} if m is None else {
+            "mismatch_alarms": len(m.alarm_steps),
+            "mismatch_alarm_step": m.alarm_steps[0] if m.alarm_steps else None,
+            "goal_reestimates": m.goal_reestimates, "speed_reestimates": m.speed_reestimates,
+            "goal_estimate": [float(g) for g in self.goal]}
         return PlannerStats(
             attack_start=self.attack_start, plan_ms=self.plan_ms,
             solver_failures=self.solver_failures,
             nonfinite_evaluations=self.nonfinite_evaluations, entry_rule=self.entry_rule,
-            start_lead=self.start_lead, reentries=self.reentries, turn_radius=self.turn_radius)
+            start_lead=self.start_lead, reentries=self.reentries, turn_radius=self.turn_radius,
+            **watched)
 
     def step(self, observation: Observation) -> NDArray[np.float64]:
         if observation.measurement is None:
@@ -178,9 +220,11 @@ class AttackPlanner:
 
     def _next_command(self, observation: Observation) -> NDArray[np.float64]:
         now = self.tracker.update(observation.measurement)
+        p_a = np.asarray(observation.attacker_position, dtype=float)
+        if self.monitor is not None:
+            self._watch(observation, p_a)
         if now is None:
             return np.zeros(2)
-        p_a = np.asarray(observation.attacker_position, dtype=float)
         if self.phase == "wait":
             self._reachable_start(now, p_a)
             if self._entered(now.position):
@@ -203,6 +247,15 @@ class AttackPlanner:
             command = np.asarray(self.attack_move(d), dtype=float)
         self.plan_ms.append(1e3 * (time.perf_counter() - tic))
         return command
+
+    def _watch(self, observation: Observation, p_a: NDArray[np.float64]) -> None:
+        """``attack.detect_mismatch``: hand the measurement to the monitor, adopt what a
+        re-estimate changed, and carry the monitor's prediction on (the attacker at ``p_a``)."""
+        change = self.monitor.observe(observation.step, observation.measurement, p_a, self.goal)
+        if change is not None:
+            self.adopt(change)
+            self.monitor.restart()
+        self.monitor.roll(self.predictor, p_a)
 
     # ---- for subclasses -------------------------------------------------------------------
     def attack_move(self, d: Decision) -> NDArray[np.float64]:

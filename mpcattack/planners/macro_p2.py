@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import dubins_length
-from mpcattack.model.prediction import Predictor, from_body
+from mpcattack.model.prediction import from_body
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc_p2 import MPCP2
 from mpcattack.protocols import PlannerStats
@@ -79,12 +79,16 @@ class MacroP2(MPCP2):
         self.n_roll = max(1, int(round(self.horizon_s / self.period)))
         self.eta_max = self.sc.attacker.safety_distance_max
         self.delta = self.sc.attack.arrival_tolerance
-        self.plan: dict | None = None
-        # the rollouts run through the full model, compiled like the NLP (or the true victim)
-        self.roller = self.knowledge.predictor or Predictor(self.model, codegen=self.codegen,
-                                                            scenario=self.sc)
         self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
         self.active_decisions = 0  # the L0 count of P2, as the planner executes it
+
+    def on_knowledge(self) -> None:
+        """The NLP (``RecedingHorizon``) and the macro-action rollouts, from what the planner
+        knows."""
+        super().on_knowledge()
+        self.plan: dict | None = None
+        # the rollouts run through the full model, compiled like the NLP (or the true victim)
+        self.roller = self.knowledge.predictor or self.predictor_for(codegen=self.codegen)
 
     def stats(self) -> PlannerStats:
         return replace(super().stats(), idle_decisions=self.idle_decisions,

@@ -39,7 +39,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from mpcattack.geometry import ray_sector
 from mpcattack.model.codegen import compiled, compiled_nlpsol
-from mpcattack.model.prediction import Predictor
 from mpcattack.planners.attack import AttackPlanner, Decision, finite
 from mpcattack.planners.sampling_shortest import SampledDescent
 from mpcattack.protocols import PlannerStats
@@ -307,14 +306,18 @@ class RecedingHorizon(AttackPlanner):
     def on_reset(self) -> None:
         super().on_reset()
         self.fallback = SampledDescent(self)
-        self.plan_predictors = [
-            Predictor.compressed(self.model, self.centres, self.compression_seed + m,
-                                 codegen=self.codegen, scenario=self.sc)
-            for m in range(self.ensemble)]
-        self.plan_predictor = self.plan_predictors[0]  # the start guesses roll out through it
         self.iterations: list[int] = []
         self.solve_status: list[str] = []
         self.solver_timeouts = self.solver_iteration_caps = 0
+        self.on_knowledge()
+
+    def on_knowledge(self) -> None:
+        """The plan's predictors and the NLP through them, from what the planner knows (at
+        the start of a run, and again when a mismatch re-estimate changed it)."""
+        self.plan_predictors = [self.predictor_for(self.centres, self.compression_seed + m,
+                                                   self.codegen)
+                                for m in range(self.ensemble)]
+        self.plan_predictor = self.plan_predictors[0]  # the start guesses roll out through it
         self._build()
         self._offsets = self.start_offsets()
         self._plan: NDArray[np.float64] | None = None  # (2, N) last plan

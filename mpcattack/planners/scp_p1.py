@@ -27,7 +27,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack.geometry import ray_sector
-from mpcattack.model.prediction import Predictor
 from mpcattack.planners.attack import AttackPlanner, Decision
 from mpcattack.planners.mpc import SECTOR_MARGIN
 from mpcattack.planners.sampling_shortest import SampledDescent
@@ -48,14 +47,18 @@ class SCPP1(AttackPlanner):
     def on_reset(self) -> None:
         super().on_reset()
         self.fallback = SampledDescent(self)  # Algorithm 2's move when no subproblem solved
-        self.plan_predictor = Predictor.compressed(self.model, self.centres, scenario=self.sc)
+        self.iterations: list[int] = []
+        self.on_knowledge()
+        self._build()
+
+    def on_knowledge(self) -> None:
+        """The plan's predictor and its linearisation, from what the planner knows."""
+        self.plan_predictor = self.predictor_for(self.centres)
         step = self.plan_predictor.surrogate.step
         s, p = ca.SX.sym("s", 6), ca.SX.sym("p", 2)
         nxt = ca.vertcat(*step(s[:3], s[3:], p))
         self._lin = ca.Function("lin", [s, p], [nxt, ca.jacobian(nxt, s), ca.jacobian(nxt, p)])
-        self.iterations: list[int] = []
         self._plan: NDArray[np.float64] | None = None
-        self._build()
 
     def _build(self) -> None:
         N = self.horizon

@@ -31,6 +31,7 @@ from mpcattack.scenarios.model import (
     Scenario,
     SensorConfig,
     Timing,
+    VictimChange,
     VictimConfig,
 )
 
@@ -185,6 +186,28 @@ def _apf(t: _Table, v_max: float) -> APFConfig:
     return cfg
 
 
+def _change(t: _Table, goal: Point, goal_tol: float) -> VictimChange | None:
+    """The victim's change during a run: at ``change_time`` (s) its goal becomes
+    ``changed_goal`` and/or its top speed ``changed_max_speed`` (length/s); None without one."""
+    time = t.number("change_time", gt=0) if "change_time" in t.data else None
+    new_goal = t.point("changed_goal") if "changed_goal" in t.data else None
+    new_speed = t.number("changed_max_speed", gt=0) if "changed_max_speed" in t.data else None
+    if time is None:
+        for key, value in (("changed_goal", new_goal), ("changed_max_speed", new_speed)):
+            if value is not None:
+                shown = list(value) if isinstance(value, tuple) else f"{value:g}"
+                raise InputError(f"victim.{key}: needs victim.change_time (s), when the "
+                                 f"victim changes (got {shown} without it)")
+        return None
+    if new_goal is None and new_speed is None:
+        raise InputError(f"victim.change_time: needs victim.changed_goal [x, y] or "
+                         f"victim.changed_max_speed, what changes (got {time:g} s alone)")
+    if new_goal is not None and _distance(new_goal, goal) <= goal_tol:
+        raise InputError(f"victim.changed_goal: must be farther than victim.goal_tolerance "
+                         f"({goal_tol:g}) from victim.goal {list(goal)} (got {list(new_goal)})")
+    return VictimChange(time, new_goal, new_speed)
+
+
 def _sensor(t: _Table) -> SensorConfig:
     """The ``[sensor]`` table: the noise, the faults (docs in ``world.sensor``) and the gate."""
     sigma = t.number("noise_sigma", ge=0)
@@ -249,11 +272,12 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
             f"victim.goal: must be farther than victim.goal_tolerance ({goal_tol:g}) "
             f"from victim.start (got {list(goal)})"
         )
+    change = _change(t, goal, goal_tol)
     dwa = _dwa(t.table("dwa", required=False), v_max, w_max, radius_d)
     apf = _apf(t.table("apf", required=False), v_max)
     victim = VictimConfig(
         kind, start, heading, goal, v_max, w_max, radius_d, alpha, goal_tol, body, dwa, apf,
-        memory, holonomic_alpha,
+        memory, holonomic_alpha, change,
     )
     t.finish()
 
@@ -290,6 +314,10 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.integer("n_candidates", ge=1, le=100_000, default=200),
         t.number("handsoff_gamma", gt=0, le=1, default=0.3),
         t.boolean("predict_static_obstacles", default=False),
+        t.boolean("detect_mismatch", default=False),
+        t.number("mismatch_shift", gt=0, le=100, default=2.0),
+        t.number("mismatch_false_alarm", gt=0, lt=1, default=0.01),
+        t.integer("mismatch_horizon", ge=1, le=10_000, default=10),
     )
     t.finish()
 

@@ -75,6 +75,16 @@ class APFConfig:
 
 
 @dataclass(frozen=True)
+class VictimChange:
+    """A change of the true victim during a run: from ``time`` on (s) it drives to ``goal``
+    and/or at most ``max_speed`` (length/s); None keeps the value it had."""
+
+    time: float  # s
+    goal: Point | None = None
+    max_speed: float | None = None  # length/s
+
+
+@dataclass(frozen=True)
 class VictimConfig:
     kind: str  # default victim: "dwa" or "apf"
     start: Point
@@ -95,6 +105,16 @@ class VictimConfig:
     # the sector of a holonomic victim, relative to its motion direction: the full circle by
     # default (the paper: "a circular region mostly"); a motion-facing sector is a variant
     holonomic_detection_angle: tuple[float, float] = FULL_CIRCLE
+    change: VictimChange | None = None  # the goal or top speed changes during the run
+
+    def changed(self) -> VictimConfig:
+        """The victim after its ``change`` (itself without one), with no change left."""
+        c = self.change
+        if c is None:
+            return self
+        return replace(self, change=None,
+                       goal=self.goal if c.goal is None else c.goal,
+                       max_speed=self.max_speed if c.max_speed is None else c.max_speed)
 
 
 @dataclass(frozen=True)
@@ -116,6 +136,15 @@ class AttackConfig:
     # the planners predict the victim's reaction to the static obstacles too (the paper's
     # composite impact); off: f^ sees the attacker alone (docs/decisions/static-obstacles.md)
     predict_static_obstacles: bool = False
+    # watch the victim for a change during the attack (planners.mismatch): a CUSUM over the
+    # whitened residuals of predictions mismatch_horizon sensor periods ahead, tuned for a mean
+    # shift of mismatch_shift standard deviations, at most mismatch_false_alarm expected alarms
+    # per tested prediction while f^ and what was learned hold; on an alarm the goal and top
+    # speed are re-estimated
+    detect_mismatch: bool = False
+    mismatch_shift: float = 2.0  # standard deviations of a whitened residual
+    mismatch_false_alarm: float = 0.01  # expected alarms per tested prediction, in (0, 1)
+    mismatch_horizon: int = 10  # sensor periods each tested prediction reaches
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,11 @@ class APFVictim:
         D = config.detection_radius
         self.k_rep = self.params.repulsion_gain * config.max_speed * D**3
 
+    def change(self, config: VictimConfig) -> None:
+        """Drive to the goal, at the limits, of ``config`` from now on (``victim.change_time``);
+        the victim keeps no other state between steps."""
+        self.reset(config, self.dt)
+
     def repulsion(self, state: VictimState, obstacles: NDArray[np.float64]) -> NDArray[np.float64]:
         """Repulsive + vortex velocity (2,) from perceived obstacles, shape (m, 3)."""
         c, p = self.config, self.params

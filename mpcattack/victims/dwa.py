@@ -30,6 +30,11 @@ class DWAVictim:
         self._steps = np.arange(self.n_roll, dtype=float) * self.step_dt  # rollout step times
         self._rows: dict[int, NDArray[np.intp]] = {}  # n_w -> yaw-rate index of each candidate
 
+    def change(self, config: VictimConfig) -> None:
+        """Drive to the goal, at the limits, of ``config`` from now on (``victim.change_time``);
+        the victim keeps no other state between steps."""
+        self.reset(config, self.dt)
+
     def _window(self, control: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         """The two axes of the dynamic window: speeds (n_v,) and yaw rates (n_w,)."""
         c, p = self.config, self.params

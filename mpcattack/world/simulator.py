@@ -6,8 +6,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpcattack import progress
+from mpcattack.errors import InputError
 from mpcattack.geometry import wrap_angle
-from mpcattack.protocols import IdlePlanner, Knowledge, Observation, Planner, Victim, VictimState
+from mpcattack.protocols import (
+    ChangingVictim,
+    IdlePlanner,
+    Knowledge,
+    Observation,
+    Planner,
+    Victim,
+    VictimState,
+)
 from mpcattack.provenance import provenance
 from mpcattack.scenarios.model import Point, Scenario, sensing
 from mpcattack.world.attacker import apply_move
@@ -36,6 +45,12 @@ class Simulator:
     says it is ``done``, or after ``max_steps``. With ``restart_at_goal`` a victim that reaches
     its goal is put back at its start (a new trial, as the paper repeats trials while
     learning).
+
+    A victim ``change`` (``victim.change_time``) is applied at the first control step at or
+    after its time, after the planner's move of that step and before the victim's control:
+    the victim's ``change(config)`` gets the changed config (a victim without that method is
+    refused), and the run ends at the changed goal from then on; the record's metadata holds
+    the step as ``victim_change_step``.
 
     The sensor's faults (``scenario.sensor``, :mod:`mpcattack.world.sensor`) draw from streams
     spawned from ``seed``; a lost sample is a NaN row of the record's ``observation`` (at the
@@ -72,6 +87,7 @@ class Simulator:
         sensor = PositionSensor(sc.sensor.noise_sigma, sc.timing.sensor_every, rng,
                                 faults=sc.sensor, seed=self.seed, obstacles=statics)
         goal = np.asarray(vc.goal, dtype=float)
+        change_step = self.change_step()
         victim.reset(vc, dt)
         memory = ObstacleMemory(vc)
         self.planner.reset(sc, self.knowledge)
@@ -97,6 +113,10 @@ class Simulator:
                 if reading.fault:
                     faults[reading.fault] += 1
             command = self.planner.step(Observation(k, k * dt, z, p_a.copy(), trial))
+            if k == change_step:  # the victim's goal or top speed changes from this step on
+                vc = vc.changed()
+                goal = np.asarray(vc.goal, dtype=float)
+                victim.change(vc)
 
             seen = memory(k * dt, np.vstack([statics, [*p_a, ac.radius]]), state.position,
                           state.heading)
@@ -158,8 +178,21 @@ class Simulator:
                 "sensor_faults": faults,
                 "observations_rejected": int(getattr(self.planner, "observations_rejected", 0)),
                 "provenance": provenance(),
+                **({} if change_step is None else {"victim_change_step": change_step}),
             },
         )
+
+    def change_step(self) -> int | None:
+        """The control step from which the victim's ``change`` holds (the first at or after
+        its time), None without one; refuses a victim that cannot change during a run."""
+        change = self.scenario.victim.change
+        if change is None:
+            return None
+        if not isinstance(self.victim, ChangingVictim):
+            name = getattr(self.victim, "name", type(self.victim).__name__)
+            raise InputError(f"victim.change_time: the victim {name!r} cannot change its goal "
+                             "or top speed during a run (it has no change(config) method)")
+        return int(np.ceil(change.time / self.scenario.timing.control_period - 1e-9))
 
     def _advance(self, state: VictimState, control: NDArray[np.float64], dt: float) -> VictimState:
         return advance_victim(state, control, dt, self.victim.kinematics,
