@@ -24,7 +24,11 @@ from mpcattack.registry import make_victim
 from mpcattack.study.execution import Task
 from mpcattack.study.layouts import Layout
 from mpcattack.study.stats import ecdf, median_interval, paired_comparison, wilson_interval
-from mpcattack.study.store import config_hash, package_versions
+from mpcattack.study.store import VERSION_PREFIX, config_hash, package_versions, version_cells
+from mpcattack.study.tables import error_message as _message
+from mpcattack.study.tables import fmt as _fmt
+from mpcattack.study.tables import interval as _interval
+from mpcattack.study.tables import markdown_table as _table
 
 PREDICTORS = ("learned", "oracle")  # f^, or a copy of the true victim (--predictor true)
 TIMING_COLUMNS = ("plan_ms_median", "plan_ms_p95", "learn_seconds", "seconds")  # ms, s
@@ -35,7 +39,6 @@ CELL_COLUMNS = ("key", "config_hash", "layout", "kind", "label", "inside_region"
                 "start_y", "heading_deg", "goal_x", "goal_y", "trap_x", "trap_y", "sigma",
                 "learn_seed", "attack_seed", "goal_error", "alpha_error_deg", "learn_seconds")
 COLUMNS = (*CELL_COLUMNS, "planner", "predictor", *METRICS, "seconds", "error")
-VERSION_PREFIX = "version_"  # a package's version column: version_<name>
 MEDIANS = ("path_ratio", "active_ratio", "plan_ms_median")  # summarised with intervals
 FIGURES = ("ecdf-path-ratio.png", "box-active-ratio.png")
 
@@ -96,10 +99,6 @@ def columns() -> list[str]:
     return [*COLUMNS, *(VERSION_PREFIX + name for name in package_versions())]
 
 
-def _message(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
-
-
 def run_cell(cell: Cell) -> list[dict]:
     """The cell's rows, one per planner x predictor (``columns()``); an exception of the
     learning or of one run is that row's ``outcome`` "error" with its ``error`` message.
@@ -114,7 +113,7 @@ def run_cell(cell: Cell) -> list[dict]:
         "heading_deg": layout.heading_deg, "goal_x": layout.goal[0], "goal_y": layout.goal[1],
         "trap_x": layout.trap[0], "trap_y": layout.trap[1], "sigma": layout.sigma,
         "learn_seed": cell.learn_seed, "attack_seed": cell.attack_seed,
-        **{VERSION_PREFIX + k: v for k, v in package_versions().items()}}
+        **version_cells()}
     tic = time.perf_counter()
     model, failure = None, None
     try:
@@ -172,14 +171,6 @@ def same_rows(a: Sequence[Mapping], b: Sequence[Mapping],
 
 
 # ---- summary ---------------------------------------------------------------------------------
-def _fmt(v: float | None) -> str:
-    return "—" if v is None or v != v else f"{v:.3g}"
-
-
-def _interval(median: float, low: float, high: float) -> str:
-    return "—" if median != median else f"{_fmt(median)} [{_fmt(low)}, {_fmt(high)}]"
-
-
 def _region(row: Mapping) -> str:
     return "inside" if row["inside_region"] else "outside"
 
@@ -212,11 +203,6 @@ def summarise(rows: Sequence[Mapping], planners: Sequence[str]) -> list[dict]:
         s["run_seconds"] = median_interval([r["seconds"] for r in runs])[0]
         out.append(s)
     return out
-
-
-def _table(head: Sequence[str], lines: list[list[str]]) -> str:
-    return "\n".join(["| " + " | ".join(head) + " |", "|" + " --- |" * len(head),
-                      *("| " + " | ".join(cells) + " |" for cells in lines)])
 
 
 def summary_table(summary: Sequence[Mapping]) -> str:

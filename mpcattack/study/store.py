@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 _PACKAGES = ("mpcattack", "numpy", "scipy", "scikit-learn", "casadi")
+VERSION_PREFIX = "version_"  # a package's version column: version_<name>
 _INT = re.compile(r"[-+]?\d+")
 _FLOAT = re.compile(r"[-+]?(?:(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?|nan|inf)")
 
@@ -56,6 +57,11 @@ def package_versions() -> dict[str, str]:
             versions[name] = "not installed"
     versions["python"] = ".".join(str(part) for part in sys.version_info[:3])
     return versions
+
+
+def version_cells() -> dict[str, str]:
+    """:func:`package_versions` as a row's cells, ``VERSION_PREFIX + name`` each."""
+    return {VERSION_PREFIX + name: version for name, version in package_versions().items()}
 
 
 def _cell(value: Any) -> str:
