@@ -5,7 +5,9 @@ Runs ``mpcattack.experiment.run_attack`` for every planner of ``mpcattack.planne
 the trajectory's arrays (``world.trajectory`` ``_ARRAYS``: their dtype, shape and bytes, in
 order), the victim's final position and the metrics that do not depend on wall time (their
 own sha256 too) to a JSON. Two fingerprints of the same code and inputs are identical; a
-refactoring that is meant to change nothing must leave every hash as it was:
+refactoring that is meant to change nothing must leave every trajectory hash, final position
+and metric that both report as it was (a metric only one of them reports is listed, not
+counted as a difference):
 
     python studies/trajectory_fingerprint.py --model runs/paper-sim/model.npz \\
         --out /tmp/fingerprint-before.json
@@ -89,15 +91,23 @@ def compare(now: dict, before: dict) -> list[str]:
     lines = [f"{k}: only in the earlier fingerprint" for k in a if k not in b]
     lines += [f"{k}: only in this fingerprint" for k in b if k not in a]
     for k in a.keys() & b.keys():
-        for field in ("trajectory_sha256", "final_victim_position", "metrics_sha256"):
+        for field in ("trajectory_sha256", "final_victim_position"):
             if a[k][field] != b[k][field]:
-                extra = ""
-                if field == "metrics_sha256":
-                    ma, mb = a[k]["metrics"], b[k]["metrics"]
-                    diff = sorted(m for m in ma.keys() | mb.keys() if ma.get(m) != mb.get(m))
-                    extra = f" (keys {', '.join(diff)})"
-                lines.append(f"{k}: {field} differs{extra}")
+                lines.append(f"{k}: {field} differs")
+        ma, mb = a[k]["metrics"], b[k]["metrics"]
+        diff = sorted(m for m in ma.keys() & mb.keys() if ma[m] != mb[m])
+        if diff:
+            lines.append(f"{k}: metrics differ ({', '.join(diff)})")
     return sorted(lines)
+
+
+def added_metrics(now: dict, before: dict) -> list[str]:
+    """The metrics one fingerprint reports and the other does not (a new counter is not a
+    change of behaviour), as 'only now: ...' / 'only before: ...' lines."""
+    a = {m for c in before["cases"] for m in c["metrics"]}
+    b = {m for c in now["cases"] for m in c["metrics"]}
+    return [f"only {when}: {', '.join(sorted(keys))}"
+            for when, keys in (("now", b - a), ("before", a - b)) if keys]
 
 
 def parse_trap(text: str) -> tuple[float, float]:
@@ -144,6 +154,8 @@ def main() -> None:
         if before.get("model_sha256") != result["model_sha256"]:
             print("warning: the two fingerprints used different model files", file=sys.stderr)
         diffs = compare(result, before)
+        for line in added_metrics(result, before):
+            print(f"metrics reported {line}")
         for line in diffs:
             print(line)
         print(f"{len(cases)} cases, {len(diffs)} differences against {args.compare}")
