@@ -40,7 +40,7 @@ from mpcattack.study.compare import (
     options_by_planner,
     report,
     run_cases,
-    run_path,
+    run_file,
     trap_key,
 )
 
@@ -138,7 +138,7 @@ def main() -> None:
                      for p in args.planners for predictor in args.predictors]
     tasks = list(itertools.product(args.variants, traps, args.seeds))
     for planner, trap, seed in tasks:  # results of another model or code must not be mixed in
-        path = run_path(args.out, planner, trap, seed)
+        path = run_file(args.out, planner, trap, seed)
         if not path.is_file():
             continue
         old = json.loads(path.read_text())
@@ -153,7 +153,7 @@ def main() -> None:
         if old.get("code_sha256") != code and not args.allow_code_change:
             raise SystemExit(f"{path}: made with other mpcattack code than now; use a new --out "
                              "(or --allow-code-change to keep it)")
-    todo = sum(not run_path(args.out, p, t, s).is_file() for p, t, s in tasks)
+    todo = sum(not run_file(args.out, p, t, s).is_file() for p, t, s in tasks)
     print(f"{len(tasks)} runs, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
     results = run_cases([((args.scenario, args.victim, str(model), sha, args.max_sector_deg,
                            p, t, s, args.out, args.oracle,

@@ -30,7 +30,7 @@ from mpcattack.study.compare import (
     file_sha256,
     git_revision,
     run_cases,
-    run_path,
+    run_file,
     seed_text,
 )
 from mpcattack.study.sensor_faults import (
@@ -93,7 +93,7 @@ def main() -> None:
         cell_folder(args.out, cell).mkdir(parents=True, exist_ok=True)
         for planner in args.planners:
             for seed in seeds:
-                path = run_path(cell_folder(args.out, cell), planner, trap, seed)
+                path = run_file(cell_folder(args.out, cell), planner, trap, seed)
                 if not path.is_file():
                     continue
                 old = json.loads(path.read_text())

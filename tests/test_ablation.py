@@ -20,7 +20,7 @@ def test_planner_option_goes_to_the_planners_that_take_it(tmp_path, monkeypatch)
     def fake_run_cases(calls, jobs, desc, progress):
         for args, _ in calls:
             (_, _, _, _, _, planner, trap, seed, folder, _, options, overrides) = args
-            path = ablation.run_path(folder, planner, trap, seed)
+            path = ablation.run_file(folder, planner, trap, seed)
             path.write_text(json.dumps({"planner": planner, "trap": list(trap), "seed": seed,
                                         "options": options, "overrides": list(overrides),
                                         "success": True, "path_ratio": 1.0,

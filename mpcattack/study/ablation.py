@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from mpcattack.errors import InputError
-from mpcattack.study.compare import file_sha256, run_cases, run_path, trap_label
+from mpcattack.study.compare import file_sha256, run_cases, run_file, trap_label
 from mpcattack.study.stats import median_interval, wilson_interval
 
 
@@ -101,7 +101,7 @@ def run(ablation: Ablation, scenario: str, victim: str, planners: list[str],
                     where.setdefault(value, []).append((folder, p, trap, seed))
         folder.mkdir(parents=True, exist_ok=True)
     run_cases(calls, jobs=jobs, desc=f"{ablation.name} runs", progress=progress)
-    return {value: [json.loads(run_path(folder, p, trap, seed).read_text())
+    return {value: [json.loads(run_file(folder, p, trap, seed).read_text())
                     for folder, p, trap, seed in runs] for value, runs in where.items()}
 
 

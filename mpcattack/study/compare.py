@@ -112,7 +112,7 @@ def options_by_planner(pairs: list[str], planners: list[str]) -> dict[str, dict]
 
 
 
-def run_path(out: Path, planner: str, trap, seed: int) -> Path:
+def run_file(out: Path, planner: str, trap, seed: int) -> Path:
     name = planner.removesuffix(ORACLE) + ("-oracle" if planner.endswith(ORACLE) else "")
     return out / f"{name}-trap{trap[0]:g}_{trap[1]:g}-s{seed}.json"
 
@@ -124,7 +124,7 @@ def run_case(scenario_name: str, victim_name: str, model_path: str, model_sha: s
     """One attack run's metrics (kept in ``out``; an existing file is returned as it is).
     ``planner`` ending in ``ORACLE`` predicts with the true victim (``oracle="victim"``).
     ``trajectory``: also keep the run's trajectory, as ``<the JSON file>.npz``."""
-    path = run_path(out, planner, trap, seed)
+    path = run_file(out, planner, trap, seed)
     variant = planner
     if planner.endswith(ORACLE):
         planner, oracle = planner.removesuffix(ORACLE), "victim"

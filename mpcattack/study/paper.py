@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mpcattack.metrics import theorem5_check
-from mpcattack.study.compare import file_sha256, run_cases, run_path, trap_label
+from mpcattack.study.compare import file_sha256, run_cases, run_file, trap_label
 from mpcattack.study.paper_numbers import PAPER, PAPER_LAB_LEARNING
 from mpcattack.study.stats import median_interval, wilson_interval
 
@@ -187,7 +187,7 @@ def run(out: Path, seeds: list[int], learn_seeds: list[int], jobs: int = 1,
         (out / "runs" / case.key).mkdir(parents=True, exist_ok=True)
         sha = file_sha256(model)
         for seed in seeds:  # a run made with another model of the recipe is made again
-            path = run_path(out / "runs" / case.key, case.planner, case.trap, seed)
+            path = run_file(out / "runs" / case.key, case.planner, case.trap, seed)
             if path.is_file() and json.loads(path.read_text()).get("model_sha256") != sha:
                 path.unlink()
                 path.with_suffix(".npz").unlink(missing_ok=True)
@@ -195,7 +195,7 @@ def run(out: Path, seeds: list[int], learn_seeds: list[int], jobs: int = 1,
                     case.planner, case.trap, seed, out / "runs" / case.key),
                    {"trajectory": seed == seeds[0]}) for seed in seeds]
     run_cases(calls, jobs=jobs, progress=progress)
-    runs = {case.key: [json.loads(run_path(out / "runs" / case.key, case.planner, case.trap,
+    runs = {case.key: [json.loads(run_file(out / "runs" / case.key, case.planner, case.trap,
                                            seed).read_text()) for seed in seeds]
             for case in CASES}
     return runs, learning
@@ -335,7 +335,7 @@ def figures(runs: dict[str, list[dict]], out: Path, learn_seeds: list[int],
         if not runs[case.key]:
             continue
         first = runs[case.key][0]
-        path = run_path(out / "runs" / case.key, case.planner, case.trap, first["seed"])
+        path = run_file(out / "runs" / case.key, case.planner, case.trap, first["seed"])
         traj = Trajectory.load(path.with_suffix(".npz"))
         scenario = sensing(load_scenario(case.recipe.scenario),
                            make_victim(case.recipe.victim).kinematics)
