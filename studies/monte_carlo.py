@@ -92,6 +92,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         "scheduler at ADDRESS")
     p.add_argument("--out", type=Path, required=True, help="folder of runs.csv and summary")
     p.add_argument("--doc", type=Path, default=None, help="also write summary.md here")
+    p.add_argument("--same-as", type=Path, default=None, metavar="FOLDER",
+                   help="then compare the rows with FOLDER/runs.csv of the same study (run "
+                        "another way, e.g. on --dask): every column but the timings must "
+                        "agree; exit 1 if any differs")
     args = p.parse_args(argv)
     seeds = parse_seeds(args.seeds)
     known = planner_names()
@@ -108,6 +112,15 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     check_output("--out", args.out, folder=True)
     if args.doc is not None:
         check_output("--doc", args.doc)
+    if args.same_as is not None:
+        if not (args.same_as / "runs.csv").is_file():
+            raise InputError(f"--same-as: no runs.csv in {args.same_as}")
+        try:
+            args.reference = ResultStore(args.same_as / "runs.csv", montecarlo.columns()).rows()
+        except (OSError, ValueError) as exc:
+            raise InputError(f"--same-as: {exc}") from None
+        if not args.reference:
+            raise InputError(f"--same-as: {args.same_as / 'runs.csv'} holds no rows")
     if args.dask is not None and importlib.util.find_spec("distributed") is None:
         raise InputError('--dask: Dask is not installed (pip install "dask[distributed]")')
     layouts = draw_layouts(args.layouts, args.layout_seed, args.kinds, args.outside_share,
@@ -168,6 +181,13 @@ def main(argv: list[str]) -> int:
         args.doc.parent.mkdir(parents=True, exist_ok=True)
         args.doc.write_text(text)
     print(text)
+    if args.same_as is not None:
+        differences = montecarlo.same_rows(rows, args.reference)
+        print(f"--same-as {args.same_as}: {len(rows)} and {len(args.reference)} rows, "
+              f"{len(differences)} differences (timings not compared)")
+        for line in differences:
+            print(f"  {line}")
+        return 1 if differences else 0
     return 0
 
 
