@@ -2,7 +2,7 @@
 
 Runs ``mpcattack.experiment.run_attack`` for every planner of ``mpcattack.planners.PLANNERS``
 (or ``--planners``) on each trap, with one seed, and writes per (planner, trap) the sha256 of
-the trajectory's arrays (``world.trajectory`` ``_ARRAYS``: their dtype, shape and bytes, in
+the trajectory's arrays (``Trajectory.sha256``: their dtype, shape and bytes, in
 order), the victim's final position and the metrics that do not depend on wall time (their
 own sha256 too) to a JSON. Two fingerprints of the same code and inputs are identical; a
 refactoring that is meant to change nothing must leave every trajectory hash, final position
@@ -29,22 +29,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 # Metrics that measure wall time or the machine, not the closed loop's behaviour.
 TIMING = ("plan_ms_median", "plan_ms_p95", "provenance", "seconds")
 
-
-def trajectory_sha256(traj) -> str:
-    """sha256 over the trajectory's arrays: name, dtype, shape and bytes of each, in order."""
-    from mpcattack.world.trajectory import _ARRAYS
-
-    h = hashlib.sha256()
-    for name in _ARRAYS:
-        a = np.ascontiguousarray(getattr(traj, name))
-        h.update(f"{name}:{a.dtype.str}:{a.shape}\0".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
 
 
 def behaviour_metrics(metrics: dict) -> dict:
@@ -69,7 +56,7 @@ def fingerprint(scenario_name: str, victim_name: str, model_path: Path, planner:
     traj = result.trajectory
     return {
         "planner": planner, "trap": list(trap), "seed": seed,
-        "trajectory_sha256": trajectory_sha256(traj),
+        "trajectory_sha256": traj.sha256(),
         "steps": int(traj.steps),
         "final_victim_position": [float(v) for v in traj.victim_pose[-1, :2]],
         "metrics_sha256": hashlib.sha256(json.dumps(metrics, sort_keys=True).encode())

@@ -7,7 +7,6 @@ and a changed top speed and re-estimates them."""
 
 from __future__ import annotations
 
-import hashlib
 import math
 from pathlib import Path
 
@@ -22,21 +21,11 @@ from mpcattack.registry import make_planner
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator
-from mpcattack.world.trajectory import _ARRAYS
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_CHANGE = ["victim.change_time=8.0", "victim.changed_goal=[14.0, 8.0]"]
 CHANGE_STEP = 80  # 8.0 s / T = 0.1 s
 
-
-def trajectory_sha256(traj) -> str:
-    """sha256 over the record's arrays (as studies/trajectory_fingerprint.py computes it)."""
-    h = hashlib.sha256()
-    for name in _ARRAYS:
-        a = np.ascontiguousarray(getattr(traj, name))
-        h.update(f"{name}:{a.dtype.str}:{a.shape}\0".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
 
 
 def speeds(traj) -> np.ndarray:
@@ -133,7 +122,7 @@ def test_default_runs_are_the_runs_of_before(dwa_learning, planner, steps):
     agent = make_planner(planner, (5.0, 12.0), seed=0, **OPTIONS[planner])
     traj = Simulator(sc, make_victim("dwa"), agent, knowledge_from(dwa_learning.model), seed=0,
                      trap=(5.0, 12.0)).run(max_steps=steps)
-    assert trajectory_sha256(traj) == BEFORE[(planner, steps)]
+    assert traj.sha256() == BEFORE[(planner, steps)]
     assert agent.stats().counters().keys().isdisjoint({"mismatch_alarms", "goal_reestimates"})
 
 
@@ -146,7 +135,7 @@ def test_a_monitor_that_changes_nothing_leaves_the_run_as_it_was(dwa_learning):
                      trap=(5.0, 12.0)).run(max_steps=600)
     stats = agent.stats()
     assert stats.goal_reestimates == 0 and stats.speed_reestimates == 0
-    assert trajectory_sha256(traj) == BEFORE[("sampling-shortest", 600)]
+    assert traj.sha256() == BEFORE[("sampling-shortest", 600)]
     assert stats.counters()["mismatch_alarm_step"] == stats.mismatch_alarm_step
 
 

@@ -5,7 +5,6 @@ forms, hand-placed geometry, hashes of runs recorded before the faults existed).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import subprocess
 import sys
@@ -23,19 +22,9 @@ from mpcattack.tracking import VictimTracker
 from mpcattack.victims import make_victim
 from mpcattack.world.sensor import PositionSensor, occluded
 from mpcattack.world.simulator import Simulator
-from mpcattack.world.trajectory import _ARRAYS
 
 FAR = (1e9, 1e9)
 
-
-def trajectory_sha256(traj) -> str:
-    """sha256 over the record's arrays (as studies/trajectory_fingerprint.py computes it)."""
-    h = hashlib.sha256()
-    for name in _ARRAYS:
-        a = np.ascontiguousarray(getattr(traj, name))
-        h.update(f"{name}:{a.dtype.str}:{a.shape}\0".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
 
 
 def readings(faults: SensorConfig, n: int, every: int = 1, seed: int = 0, sigma: float = 0.02,
@@ -75,7 +64,7 @@ def test_default_scenarios_give_the_trajectories_of_before(key):
         planner = ExcitationPlanner(victim.kinematics, 20, seed=seed)
         traj = Simulator(load_scenario(preset), victim, planner, seed=seed,
                          restart_at_goal=True).run(max_steps=1500)
-    assert trajectory_sha256(traj) == BEFORE[key]
+    assert traj.sha256() == BEFORE[key]
     assert traj.meta["observations_missing"] == 0 and traj.meta["observations_rejected"] == 0
     assert traj.meta["sensor_faults"] == {"dropout": 0, "occlusion": 0, "outlier": 0}
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import replace
 
@@ -357,6 +358,28 @@ def test_trajectory_save_without_suffix_returns_the_written_file(tmp_path):
     saved = traj.save(tmp_path / "run")
     assert saved.is_file() and saved.name == "run.npz"
     np.testing.assert_array_equal(Trajectory.load(saved).victim_pose, traj.victim_pose)
+
+
+
+def test_trajectory_sha256_reads_the_arrays_not_meta(tmp_path):
+    _, traj = _small_run()
+    digest = traj.sha256()
+    assert len(digest) == 64 and Trajectory.load(traj.save(tmp_path / "run.npz")).sha256() == digest
+    assert replace(traj, meta={"other": 1}).sha256() == digest
+    nudged = traj.victim_pose.copy()
+    nudged[-1, 0] = np.nextafter(nudged[-1, 0], np.inf)  # one ulp in one number
+    assert replace(traj, victim_pose=nudged).sha256() != digest
+    # the same bytes under another shape are another trajectory
+    flat = replace(traj, observation=traj.observation.reshape(-1))
+    assert flat.sha256() != digest
+    # by hand for a one-array change: the digest is of name, dtype, shape and bytes in order
+    h = hashlib.sha256()
+    for name in ("time", "victim_pose", "victim_control", "attacker_position",
+                 "attacker_velocity", "attacker_active", "observation_step", "observation",
+                 "trial"):
+        a = np.ascontiguousarray(getattr(traj, name))
+        h.update(f"{name}:{a.dtype.str}:{a.shape}\0".encode() + a.tobytes())
+    assert h.hexdigest() == digest
 
 
 # ---------------------------------------------------------------------------- metrics

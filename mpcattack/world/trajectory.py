@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -65,6 +66,16 @@ class Trajectory:
             arrays = {k: data[k] for k in _ARRAYS}
             meta = json.loads(str(data["meta"]))
         return cls(**arrays, meta=meta)
+
+    def sha256(self) -> str:
+        """sha256 over the arrays (name, dtype, shape and bytes of each, in order), not
+        ``meta``: two runs with the same digest took the same closed-loop path, bit for bit."""
+        h = hashlib.sha256()
+        for name in _ARRAYS:
+            a = np.ascontiguousarray(getattr(self, name))
+            h.update(f"{name}:{a.dtype.str}:{a.shape}\0".encode())
+            h.update(a.tobytes())
+        return h.hexdigest()
 
     def to_dict(self) -> dict:
         return asdict(self)
