@@ -26,7 +26,6 @@ import argparse
 import importlib.util
 import shlex
 import sys
-import time
 from pathlib import Path
 
 from mpcattack.cli import check_output, join_coordinates
@@ -36,8 +35,7 @@ from mpcattack.registry import make_planner, planner_names
 from mpcattack.scenarios import load_scenario
 from mpcattack.study import changing_victim as cv
 from mpcattack.study.compare import file_sha256, git_revision, options_by_planner, trap_key
-from mpcattack.study.execution import run_tasks
-from mpcattack.study.store import ResultStore
+from mpcattack.study.execution import open_store, resume
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator
 
@@ -138,25 +136,14 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def main(argv: list[str]) -> int:
     try:
         args = parse_args(argv)
-        try:
-            store = ResultStore(args.out / "runs.csv", cv.columns())
-        except ValueError as exc:
-            raise InputError(f"--out: {exc}; use a new --out") from None
+        store = open_store(args.out / "runs.csv", cv.columns())
     except InputError as exc:
         print(f"changing_victim.py: error: {exc}", file=sys.stderr)
         return 2
-    tasks = args.study.tasks()
-    done = store.keys()
-    todo = sum(task.key not in done for task in tasks)
-    print(f"{len(tasks)} runs, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
-    tic = time.perf_counter()
-    rows = run_tasks(cv.run_one, tasks, store, jobs=args.jobs, dask=args.dask,
-                     desc="changing-victim runs")
-    wall = time.perf_counter() - tic
+    rows, ran = resume(cv.run_one, args.study.tasks(), store, jobs=args.jobs, dask=args.dask,
+                       desc="changing-victim runs")
     made_by = (f"Made by `python studies/changing_victim.py {shlex.join(argv)}` with mpcattack "
-               f"from {git_revision()}; this invocation ran {todo} of the {len(tasks)} runs in "
-               f"{wall / 60:.1f} min wall time (--jobs {args.jobs}"
-               + (f", --dask {args.dask}" if args.dask else "") + ").")
+               f"from {git_revision()}; {ran}.")
     text = cv.report(rows, args.study, made_by, args.monitor, args.control_period)
     (args.out / "summary.md").write_text(text)
     if args.doc is not None:

@@ -24,9 +24,7 @@ import argparse
 import csv
 import importlib.util
 import shlex
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 from mpcattack.cli import check_output
@@ -34,12 +32,11 @@ from mpcattack.errors import InputError
 from mpcattack.experiment import parse_seeds
 from mpcattack.registry import make_planner, planner_names
 from mpcattack.study import montecarlo
-from mpcattack.study.compare import options_by_planner
-from mpcattack.study.execution import run_tasks
+from mpcattack.study.compare import git_revision, options_by_planner
+from mpcattack.study.execution import open_store, resume
 from mpcattack.study.layouts import KINDS, draw_layouts
 from mpcattack.study.store import ResultStore
 
-ROOT = Path(__file__).resolve().parents[1]
 PREDICTOR = {"learned": "learned", "true": "oracle"}  # --predictors -> the rows' predictor
 
 
@@ -133,47 +130,22 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
-def commit() -> str:
-    """``git rev-parse HEAD`` of this checkout, noting uncommitted changes to the package."""
-    def git(*cmd: str) -> str:
-        try:
-            return subprocess.run(["git", *cmd], capture_output=True, text=True,
-                                  cwd=ROOT).stdout.strip()
-        except OSError:
-            return ""
-
-    dirty = git("status", "--porcelain", "--", "mpcattack", "studies")
-    return (git("rev-parse", "HEAD") or "unknown") + (
-        " (with uncommitted changes to mpcattack/ or studies/)" if dirty else "")
-
-
 def main(argv: list[str]) -> int:
     try:
         args = parse_args(argv)
-        try:
-            store = ResultStore(args.out / "runs.csv", montecarlo.columns())
-        except ValueError as exc:
-            raise InputError(f"--out: {exc}; use a new --out") from None
+        store = open_store(args.out / "runs.csv", montecarlo.columns())
     except InputError as exc:
         print(f"monte_carlo.py: error: {exc}", file=sys.stderr)
         return 2
-    tasks = args.study.tasks()
-    done = store.keys()
-    todo = sum(task.key not in done for task in tasks)
-    print(f"{len(tasks)} cells, {len(tasks) - todo} already in {args.out}", file=sys.stderr)
-    tic = time.perf_counter()
-    rows = run_tasks(montecarlo.run_cell, tasks, store, jobs=args.jobs, dask=args.dask,
-                     desc="cells")
-    wall = time.perf_counter() - tic
+    rows, ran = resume(montecarlo.run_cell, args.study.tasks(), store, jobs=args.jobs,
+                       dask=args.dask, desc="cells")
     summary = montecarlo.summarise(rows, args.study.planners)
     with (args.out / "summary.csv").open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(summary[0]))
         writer.writeheader()
         writer.writerows(summary)
-    made_by = (f"Made by `python studies/monte_carlo.py {shlex.join(argv)}` at commit "
-               f"{commit()}; this invocation computed {todo} of the {len(tasks)} cells in "
-               f"{wall / 60:.1f} min wall time (--jobs {args.jobs}"
-               + (f", --dask {args.dask}" if args.dask else "") + ").")
+    made_by = (f"Made by `python studies/monte_carlo.py {shlex.join(argv)}` with mpcattack "
+               f"from {git_revision()}; {ran}.")
     figures = montecarlo.write_figures(rows, args.out)
     text = montecarlo.report(rows, args.study, summary, made_by, figures)
     (args.out / "summary.md").write_text(text)

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from mpcattack.errors import InputError
-from mpcattack.study.execution import Task, run_tasks
+from mpcattack.study.execution import Task, open_store, resume, run_tasks
 from mpcattack.study.store import ResultStore
 
 COLUMNS = ["key", "i", "part", "value"]
@@ -198,3 +198,22 @@ def test_dask_local_gives_the_rows_of_jobs_1(tmp_path):
         run_tasks(fails_at_3, TASKS, failing, dask="local", jobs=2, progress=False)
     assert isinstance(info.value.__cause__, ValueError)
     assert failing.keys() == {f"t{i}" for i in range(8) if i != 3}
+
+
+def test_resume_says_what_is_stored_and_what_it_ran(tmp_path, capsys):
+    store = store_at(tmp_path)
+    run_tasks(square, TASKS[:3], store, progress=False)
+    rows, ran = resume(square, TASKS, store, desc="cells")
+    assert rows == expected(range(8))
+    assert ran.startswith("this invocation ran 5 of the 8 cells in ")
+    assert ran.endswith(" min wall time (--jobs 1)")
+    assert f"8 cells, 3 already in {tmp_path}" in capsys.readouterr().err
+    _, again = resume(square, TASKS, store, desc="cells", jobs=2)
+    assert again.startswith("this invocation ran 0 of the 8 cells") and "(--jobs 2)" in again
+
+
+def test_open_store_names_the_option(tmp_path):
+    store_at(tmp_path)
+    assert open_store(tmp_path / "runs.csv", COLUMNS).rows() == []
+    with pytest.raises(InputError, match=r"^--out: .*holds another study's rows.*use a new --out$"):
+        open_store(tmp_path / "runs.csv", ["key", "other"])

@@ -5,6 +5,8 @@ finished and a rerun does only the rest."""
 from __future__ import annotations
 
 import pickle
+import sys
+import time
 import traceback
 import uuid
 from collections import Counter
@@ -12,6 +14,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, closing
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
@@ -97,6 +100,32 @@ def _keyed(key: str, rows: list[dict]) -> list[dict]:
         if row.get("key", key) != key:
             raise ValueError(f"a row of task {key!r} sets key {row['key']!r}")
     return [{**row, "key": key} for row in rows]
+
+
+def open_store(path: str | Path, columns: Sequence[str], option: str = "--out") -> ResultStore:
+    """The study's store at ``path`` (made if missing); an InputError naming ``option`` when
+    the file holds another study's rows."""
+    try:
+        return ResultStore(path, columns)
+    except ValueError as exc:
+        raise InputError(f"{option}: {exc}; use a new {option}") from None
+
+
+def resume(function: Callable[[Any], list[dict]], tasks: Sequence[Task], store: ResultStore,
+           *, jobs: int = 1, dask: str | None = None, desc: str = "runs") -> tuple[list[dict], str]:
+    """``run_tasks`` with a line on stderr that says how many of the tasks are stored already;
+    returns the rows and, for the results page, "this invocation ran K of the N <desc> in M
+    min wall time (--jobs J[, --dask D])"."""
+    done = store.keys()
+    todo = sum(task.key not in done for task in tasks)
+    print(f"{len(tasks)} {desc}, {len(tasks) - todo} already in {store.path.parent}",
+          file=sys.stderr)
+    tic = time.perf_counter()
+    rows = run_tasks(function, tasks, store, jobs=jobs, dask=dask, desc=desc)
+    wall = time.perf_counter() - tic
+    where = f"--jobs {jobs}" + (f", --dask {dask}" if dask else "")
+    return rows, (f"this invocation ran {todo} of the {len(tasks)} {desc} in {wall / 60:.1f} "
+                  f"min wall time ({where})")
 
 
 def run_tasks(function: Callable[[Any], list[dict]], tasks: Sequence[Task], store: ResultStore,
