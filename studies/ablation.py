@@ -26,6 +26,7 @@ from mpcattack.registry import planner_names
 from mpcattack.scenarios import load_scenario
 from mpcattack.study import ablation
 from mpcattack.study.compare import options_by_planner, trap_key
+from mpcattack.study.tables import publish
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,10 +85,7 @@ def main(argv: list[str]) -> int:
         + f"Seeds {' '.join(args.seeds)}; success with its Wilson 95 % interval, medians over the "
         "successful runs with bootstrap 95 % intervals.", "",
         ablation.summary(study, runs), ""])
-    (args.out / "summary.md").write_text(text)
-    if args.doc is not None:
-        args.doc.write_text(text)
-    print(text)
+    publish(text, args.out / "summary.md", args.doc)
     return 0
 
 

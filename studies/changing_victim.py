@@ -36,6 +36,7 @@ from mpcattack.scenarios import load_scenario
 from mpcattack.study import changing_victim as cv
 from mpcattack.study.compare import file_sha256, git_revision, options_by_planner, trap_key
 from mpcattack.study.execution import open_store, resume
+from mpcattack.study.tables import publish
 from mpcattack.victims import make_victim
 from mpcattack.world.simulator import Simulator
 
@@ -145,11 +146,7 @@ def main(argv: list[str]) -> int:
     made_by = (f"Made by `python studies/changing_victim.py {shlex.join(argv)}` with mpcattack "
                f"from {git_revision()}; {ran}.")
     text = cv.report(rows, args.study, made_by, args.monitor, args.control_period)
-    (args.out / "summary.md").write_text(text)
-    if args.doc is not None:
-        args.doc.parent.mkdir(parents=True, exist_ok=True)
-        args.doc.write_text(text)
-    print(text)
+    publish(text, args.out / "summary.md", args.doc)
     return 0
 
 

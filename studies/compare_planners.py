@@ -43,6 +43,7 @@ from mpcattack.study.compare import (
     run_file,
     trap_key,
 )
+from mpcattack.study.tables import publish
 
 
 def main() -> None:
@@ -160,11 +161,7 @@ def main() -> None:
                            args.planner_options[p.removesuffix(ORACLE)], tuple(args.overrides)),
                           {}) for p, t, s in tasks], jobs=args.jobs)
     text = report(results, args, model, traps)
-    (args.out / "table.md").write_text(text)
-    if args.doc is not None:
-        args.doc.parent.mkdir(parents=True, exist_ok=True)
-        args.doc.write_text(text)
-    print(text)
+    publish(text, args.out / "table.md", args.doc)
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from mpcattack.study.compare import git_revision, options_by_planner
 from mpcattack.study.execution import open_store, resume
 from mpcattack.study.layouts import KINDS, draw_layouts
 from mpcattack.study.store import ResultStore
+from mpcattack.study.tables import publish
 
 PREDICTOR = {"learned": "learned", "true": "oracle"}  # --predictors -> the rows' predictor
 
@@ -148,11 +149,7 @@ def main(argv: list[str]) -> int:
                f"from {git_revision()}; {ran}.")
     figures = montecarlo.write_figures(rows, args.out)
     text = montecarlo.report(rows, args.study, summary, made_by, figures)
-    (args.out / "summary.md").write_text(text)
-    if args.doc is not None:
-        args.doc.parent.mkdir(parents=True, exist_ok=True)
-        args.doc.write_text(text)
-    print(text)
+    publish(text, args.out / "summary.md", args.doc)
     if args.same_as is not None:
         differences = montecarlo.same_rows(rows, args.reference)
         print(f"--same-as {args.same_as}: {len(rows)} and {len(args.reference)} rows, "

@@ -41,6 +41,7 @@ from mpcattack.study.sensor_faults import (
     summarize,
     table,
 )
+from mpcattack.study.tables import publish
 
 
 def main() -> None:
@@ -124,10 +125,7 @@ def main() -> None:
         table(rows), "",
         *(["Runs that raised:", "", errors, ""] if errors else []),
         "Command: `python studies/sensor_faults.py " + " ".join(sys.argv[1:]) + "`", ""])
-    print(text)
-    if args.doc is not None:
-        args.doc.parent.mkdir(parents=True, exist_ok=True)
-        args.doc.write_text(text)
+    publish(text, args.doc)
 
 
 if __name__ == "__main__":

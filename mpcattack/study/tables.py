@@ -5,6 +5,7 @@ keep their rows in a :class:`~mpcattack.study.store.ResultStore`."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 
 def fmt(v: float | None) -> str:
@@ -27,3 +28,13 @@ def error_message(exc: BaseException) -> str:
     """The exception's type and the first line of its text, at most 300 characters: a row's
     ``error`` cell."""
     return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
+
+
+def publish(text: str, *paths: Path | None) -> None:
+    """Write a study's report to each of ``paths`` (None skipped; folders made) and print
+    it."""
+    for path in paths:
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+    print(text)
