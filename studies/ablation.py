@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -25,10 +24,8 @@ from mpcattack.experiment import parse_seeds, parse_traps
 from mpcattack.registry import planner_names
 from mpcattack.scenarios import load_scenario
 from mpcattack.study import ablation
-from mpcattack.study.compare import options_by_planner, trap_key
+from mpcattack.study.compare import git_revision, options_by_planner, trap_key
 from mpcattack.study.tables import publish
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str]) -> int:
@@ -73,11 +70,10 @@ def main(argv: list[str]) -> int:
         return 2
     runs = ablation.run(study, args.scenario, victim, args.planners, traps, seeds, args.out,
                         args.learn_seed, options, args.jobs)
-    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                          text=True, cwd=ROOT).stdout.strip() or "unknown revision"
     text = "\n".join([
         f"# Ablation: {study.key} on {args.scenario} ({victim} victim)", "",
-        f"Made by `python studies/ablation.py {' '.join(argv)}` at {head}. "
+        f"Made by `python studies/ablation.py {' '.join(argv)}` with mpcattack from "
+        f"{git_revision()}. "
         + ("Each value is learned anew (Algorithm 1, seed "
            f"{args.learn_seed}) and attacked with that scenario. " if study.kind == "scenario"
            else f"One model (Algorithm 1, seed {args.learn_seed}); the value is a planner "

@@ -20,10 +20,8 @@ only those over which the attacker left the victim undisturbed (farther than
 :data:`FREE_MARGIN` D^ or outside the learned sector): under attack f^'s own error over the
 horizon is as large as what a change shows. A goal that moved shows as a persistent residual
 across the heading (the victim drives off the predicted path), a changed top speed as one
-along it. The test reaches over a horizon because one sensor period is too short for either:
-on paper-sim with mpc-p1, predictions one period ahead raised false alarms in 16 of 20 runs of
-an unchanged victim and the attack on a moved goal succeeded in 3 of 20, against 1 of 20 and
-18 of 20 ten periods ahead (docs/results/changing-victim.md, changing-victim-horizon-1.md).
+along it. The test reaches over a horizon because over one sensor period f^'s own error
+hides either (docs/decisions/mismatch-monitor.md).
 
 After an alarm the monitor waits for :data:`FIT_SAMPLES` measured sensor instants on which the
 victim has been undisturbed for :data:`SETTLE` instants or more (time to turn back to its goal
