@@ -24,6 +24,7 @@ from mpcattack.learning.dataset import (
     build_dataset,
     online_record,
     smoothed_record,
+    true_record,
 )
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.metrics import learning_metrics, mean_directional_accuracy
@@ -125,6 +126,32 @@ def test_a_holonomic_robots_inputs_come_from_the_online_tracker():
                                            online.velocity[rows], online.accel[rows],
                                            attacker[rows], (12.0, 12.0)))
     np.testing.assert_array_equal(qo, _samples(smooth, rows, attacker, (12.0, 12.0))[1])
+
+
+def test_a_holonomic_robots_true_heading_is_its_motion_over_the_last_sensor_period():
+    """Eq. (10) on the true positions, as its estimate is defined: on paper-lab-shortest a
+    sensor period spans two control steps, and the heading at each sample is the direction of
+    the displacement since the previous one, not the last control's direction; with one
+    control step per period (paper-sim) the two coincide."""
+    for preset, spans in (("paper-lab-shortest", 2), ("paper-sim", 1)):
+        sc = load_scenario(preset)
+        assert sc.timing.sensor_every == spans
+        traj = Simulator(sc, make_victim("apf"), seed=3).run()
+        rec = true_record(traj, sc, "holonomic")
+        p = traj.victim_pose[traj.observation_step, :2]
+        step = np.diff(p, axis=0)
+        np.testing.assert_allclose(rec.heading[1:], np.arctan2(step[:, 1], step[:, 0]),
+                                   atol=1e-12)
+        np.testing.assert_allclose(rec.velocity[1:, 0], np.hypot(*step.T) / sc.timing.sensor_period,
+                                   rtol=1e-12)
+        assert np.isnan(rec.heading[0])
+        last = traj.victim_control[traj.observation_step[1:] - 1]
+        gap = np.abs(np.angle(np.exp(1j * (rec.heading[1:] - np.arctan2(last[:, 1], last[:, 0])))))
+        moving = np.hypot(*last.T) > 0
+        if spans == 1:
+            assert gap[moving].max() < 1e-9
+        else:
+            assert gap[moving].max() > 1e-3  # the victim turned within some period
 
 
 def test_q_in_hand_placed():

@@ -148,19 +148,26 @@ def input_record(traj: Trajectory, scenario: Scenario, kinematics: str,
 
 
 def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
-    """The same quantities from ground truth (the oracle)."""
+    """The same quantities from ground truth (the oracle). A holonomic robot's heading is, as
+    in its estimate, the direction of its motion over the last sensor period (eq. 10): when
+    that period spans several control steps, the last control's direction is another quantity
+    (on paper-lab-shortest's J, seed 0, their heading changes have the same sign on 90 % of the
+    samples)."""
     steps = traj.observation_step
     trial = traj.trial[steps]
     pose = traj.victim_pose[steps]
     control = np.vstack([np.zeros((1, 2)), traj.victim_control])[steps]  # applied before t_k
+    period = scenario.timing.sensor_period
     if kinematics == "unicycle":
         heading, speed, turn_rate = pose[:, 2], control[:, 0], control[:, 1]
-    else:  # what an observer can know of a holonomic robot is its motion direction
-        heading = np.where(np.hypot(*control.T) > 0, np.arctan2(control[:, 1], control[:, 0]),
-                           pose[:, 2])
-        speed, turn_rate = np.hypot(*control.T), None
-    return _record(pose[:, :2], heading, speed, turn_rate, np.zeros(len(steps)), trial,
-                   scenario.timing.sensor_period)
+    else:  # eq. (10) on the true positions, as the estimate is defined (smoothed_record)
+        heading, speed, turn_rate = np.full(len(steps), np.nan), np.full(len(steps), np.nan), None
+        for t in np.unique(trial):
+            rows = np.flatnonzero(trial == t)
+            if len(rows) >= 3:
+                fd = finite_difference(pose[rows, :2], period)
+                heading[rows], speed[rows] = wrap_angle(fd.theta), fd.v
+    return _record(pose[:, :2], heading, speed, turn_rate, np.zeros(len(steps)), trial, period)
 
 
 def _usable(rec: VictimRecord, rows: NDArray[np.int64],
