@@ -2,15 +2,20 @@
 
 Runs Algorithm 1 (``mpcattack.learning.runner.learn``) for each case and seed, keeps each
 result as JSON in ``--out`` (a rerun skips what is there, so an interrupted study resumes),
-and prints a markdown table of medians (min-max over seeds) next to the paper's lab numbers.
+and prints a markdown table of medians (min-max over seeds) next to the paper's lab numbers,
+headed by the command and the code it was made with (``--doc`` writes it there too). A kept
+result made by other code than the current checkout is refused (``--allow-code-change`` keeps
+it).
 
-    python studies/learning_table.py --seeds 0 1 2 --jobs 2 --out runs/learning-table
+    python studies/learning_table.py --seeds 0 1 2 3 4 --jobs 2 --out runs/learning-table \
+        --doc docs/results/learning-table.md
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +39,7 @@ def cell(result: dict, column: str) -> float:
     return result[column]
 
 
-def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
+def run_case(scenario: str, victim: str, seed: int, out: Path, revision: str) -> dict:
     path = out / f"{scenario}-{victim}-s{seed}.json"
     if path.is_file():
         return json.loads(path.read_text())
@@ -44,7 +49,7 @@ def run_case(scenario: str, victim: str, seed: int, out: Path) -> dict:
     from mpcattack.scenarios import load_scenario
     from mpcattack.victims import make_victim
 
-    result = {"scenario": scenario, "victim": victim, "seed": seed}
+    result = {"scenario": scenario, "victim": victim, "seed": seed, "code": revision}
     try:
         sc = load_scenario(scenario)
         learned = learn(sc, make_victim(victim), seed=seed, progress=False)
@@ -79,22 +84,58 @@ def table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+NOTES = """D^, alpha^ and goal errors against the true ones; MDA (the share of heading changes
+predicted with the right sign) and rmse_position out of fold against ground truth; rollout
+columns: f^'s median position error after 3 s of a standing and of a moving attacker
+(mpcattack.rollout). Medians (min-max) over the seeds. Why the lab's MDA stays below the
+paper's: docs/decisions/lab-learning.md."""
+
+
+def main(argv: list[str]) -> int:
+    from mpcattack.errors import InputError
+    from mpcattack.cli import check_output
+    from mpcattack.study.compare import git_revision
+    from mpcattack.study.tables import publish
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib)")
     parser.add_argument("--out", type=Path, default=Path("runs/learning-table"))
-    args = parser.parse_args()
+    parser.add_argument("--doc", type=Path, default=None, help="also write the report here")
+    parser.add_argument("--allow-code-change", action="store_true",
+                        help="reuse results in --out made with other mpcattack code")
+    args = parser.parse_args(argv)
+    revision = git_revision()
+    try:
+        if args.jobs < 1:
+            raise InputError(f"--jobs: must be an integer >= 1 (got {args.jobs})")
+        check_output("--out", args.out, folder=True)
+        if args.doc is not None:
+            check_output("--doc", args.doc)
+        stale = sorted(p.name for p in args.out.glob("*-s*.json")
+                       if json.loads(p.read_text()).get("code") != revision)
+        if stale and not args.allow_code_change:
+            raise InputError(f"--out: {len(stale)} kept results (e.g. {stale[0]}) were made by "
+                             f"other code than {revision}; use a new --out, or "
+                             "--allow-code-change to reuse them")
+    except InputError as exc:
+        print(f"learning_table.py: error: {exc}", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     tasks = [(s, v, seed) for s, v in CASES for seed in args.seeds]
     results = list(tqdm(
         Parallel(n_jobs=args.jobs, return_as="generator")(
-            delayed(run_case)(s, v, seed, args.out) for s, v, seed in tasks),
+            delayed(run_case)(s, v, seed, args.out, revision) for s, v, seed in tasks),
         total=len(tasks), desc="learning runs"))
-    text = table(results)
-    (args.out / "table.md").write_text(text + "\n")
-    print(text)
+    codes = sorted({r.get("code", "unknown") for r in results})
+    text = "\n".join([
+        "# Learning (Algorithm 1) beside the paper's lab result", "",
+        f"Made by `python studies/learning_table.py {' '.join(argv)}` with mpcattack from "
+        f"{', '.join(codes)}; seeds {' '.join(map(str, args.seeds))}.", "",
+        table(results), "", NOTES, ""])
+    publish(text, args.out / "table.md", args.doc)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))
