@@ -10,7 +10,10 @@ samples from the true states (oracle, labelled):
   ``delta_theta - T~ v2`` -- the part of the one-period response the attacker's position can
   explain;
 * coverage: samples per band of the attacker's bearing off the victim's heading and of its
-  distance, beside the learned sector half-angles alpha^.
+  distance, beside the learned sector half-angles alpha^;
+* with ``--noise-split``: the out-of-fold MDA of f^ fitted on estimated or true inputs and
+  estimated or true labels (four pairings, 4 x 5 model selections), against the true heading
+  changes: where the directional accuracy is lost.
 
     python studies/learning_data.py runs/paper-sim/model-excitation.npz --scenario paper-sim
 """
@@ -25,7 +28,7 @@ from mpcattack.errors import InputError
 from mpcattack.learning.dataset import build_dataset
 from mpcattack.learning.excitation import ExcitationLog
 from mpcattack.scenarios import load_scenario
-from mpcattack.study.excitation_data import BEARING, DISTANCE, counts, persistence
+from mpcattack.study.excitation_data import BEARING, DISTANCE, counts, noise_split, persistence
 from mpcattack.victims import make_victim
 from mpcattack.world.trajectory import Trajectory
 
@@ -37,6 +40,9 @@ def main() -> None:
     p.add_argument("--victim", default=None,
                    help="a registered victim or module:Class (default: the scenario's kind)")
     p.add_argument("--bearing-step", type=float, default=15.0, help="deg per bearing band")
+    p.add_argument("--noise-split", action="store_true",
+                   help="also fit f^ on each pairing of estimated and true inputs and labels")
+    p.add_argument("--jobs", type=int, default=1, help="processes for the model selections")
     args = p.parse_args()
     try:
         sc = load_scenario(args.scenario)
@@ -51,6 +57,8 @@ def main() -> None:
                          f"({exc})") from None
     if not 0 < args.bearing_step <= 90:
         raise SystemExit(f"--bearing-step: must lie in (0, 90] deg (got {args.bearing_step})")
+    if args.jobs < 1:
+        raise SystemExit(f"--jobs: must be an integer >= 1 (got {args.jobs})")
     data = build_dataset(traj, log, sc, victim.kinematics)
     period = sc.timing.sensor_period
     lo, hi = np.degrees(data.detection_angle)
@@ -86,6 +94,13 @@ def main() -> None:
         print("|" + " --- |" * len(dist))
         print("| " + " | ".join(str(c) for c in dist) + " |")
         print()
+    if args.noise_split:
+        split = noise_split(data, sc.learning.score_folds, n_jobs=args.jobs)
+        print("out-of-fold MDA against the true heading changes, f^ fitted on:")
+        print("| Q_in | Q_out estimated | Q_out true |")
+        print("| --- | --- | --- |")
+        for x in ("estimated", "true"):
+            print(f"| {x} | {split[(x, 'estimated')]:.3f} | {split[(x, 'true')]:.3f} |")
 
 
 if __name__ == "__main__":

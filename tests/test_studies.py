@@ -68,6 +68,31 @@ def test_persistence_of_a_pure_turn_rate_hold_and_of_a_known_residual():
     assert s["delta_theta_std"] == pytest.approx((0.1 * q[:, 2] + kick).std(), rel=1e-12)
 
 
+@pytest.mark.slow
+def test_noise_split_pairs_inputs_and_labels_as_named():
+    """A victim that turns away from the attacker's side (delta_theta = -0.05 sin(bearing));
+    the 'estimated' labels have every sign flipped and the 'estimated' inputs are the true ones.
+    Fitted on the flipped labels f^ predicts the opposite sign (MDA near 0) whichever inputs it
+    has; on the true labels it predicts the right one (MDA near 1)."""
+    from mpcattack.learning.dataset import Dataset
+
+    rng = np.random.default_rng(5)
+    n = 60
+    q = np.column_stack([rng.uniform(-0.5, 0.5, n), np.full(n, 1.0), np.zeros(n), np.zeros(n),
+                         rng.uniform(0.5, 2.0, n), rng.uniform(-2.5, 2.5, n)])
+    true = np.column_stack([np.full(n, 0.1), -0.05 * np.sin(q[:, 5])])
+    flipped = true * [1.0, -1.0]
+    data = Dataset(q_in=q, q_out=flipped, q_in_true=q.copy(), q_out_true=true,
+                   heading=np.zeros(n), heading_true=np.zeros(n),
+                   displacement_true=np.zeros((n, 2)), rows=np.arange(n),
+                   detection_radius=2.0, detection_angle=(-np.pi, np.pi),
+                   goal=np.zeros(2), goal_covariance=np.eye(2), n_tracks=2)
+    split = data_study.noise_split(data, folds=3)
+    for x in ("estimated", "true"):
+        assert split[(x, "estimated")] < 0.1
+        assert split[(x, "true")] > 0.9
+
+
 def test_band_counts_by_hand():
     """Bands [-30, -15), [-15, 0), [0, 15), [15, 30]: -20 in the first, -15 in the second,
     0 and 14.9 in the third, 29.9 and 30 in the last (numpy closes the last band), -40 in
