@@ -92,8 +92,8 @@ paper's: docs/decisions/lab-learning.md."""
 
 
 def main(argv: list[str]) -> int:
-    from mpcattack.errors import InputError
     from mpcattack.cli import check_output
+    from mpcattack.errors import InputError
     from mpcattack.study.compare import git_revision
     from mpcattack.study.tables import publish
 

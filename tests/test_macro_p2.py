@@ -76,3 +76,22 @@ def test_macro_p2_counts_its_active_steps_exactly_and_keeps_p2s_constraints(dwa_
         assert gap.max() <= eta2 + 1e-9
         outcomes.append(m["outcome"])
     assert outcomes.count("trap") >= 1
+
+
+@pytest.mark.parametrize("radius", [2.5, 1.25])
+def test_macro_p2s_waypoints_and_tolerance_scale_with_the_learned_radius(dwa_learning, radius):
+    """The waypoint grid and the stray tolerance are in units of D^, so they span the sector
+    alike in metres and in pixels: from 0.2 D^ ahead to 1.2 D^ ahead and 0.6 D^ beside (the
+    far corner sqrt(1.2^2 + 0.6^2) D^ away), and a stray is 0.06 D^."""
+    from dataclasses import replace
+
+    from mpcattack.registry import make_planner
+
+    sc = load_scenario("paper-sim")
+    knowledge = replace(knowledge_from(dwa_learning.model, sc), detection_radius=radius)
+    planner = make_planner("macro-p2", (5.0, 12.0))
+    planner.reset(sc, knowledge)
+    reach = np.hypot(*planner.grid.T)
+    assert reach.min() == pytest.approx(0.2 * radius)
+    assert reach.max() == pytest.approx(np.hypot(1.2, 0.6) * radius)
+    assert planner.tolerance == pytest.approx(0.06 * radius)

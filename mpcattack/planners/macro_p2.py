@@ -4,7 +4,8 @@ A victim's avoidance plays out over seconds: an attacker that stands in its sect
 turning for a while, and the push pays off seconds later. This planner looks that far ahead.
 Each plan is a *macro-action*: go straight to a waypoint W at full speed, then stand still. The
 candidates are the attacker's own spot (stand now) and a grid of waypoints in the frame of the
-victim (``ahead`` x ``beside``, length units); each is rolled out through the predictor (f^
+victim (``ahead`` x ``beside``, in units of the learned detection radius D^, so the grid spans
+the sector alike in metres and in pixels); each is rolled out through the predictor (f^
 through the surrogate, or the true victim with ``--predictor true``) for ``horizon_s`` seconds,
 all candidates in one batched call. Every instant j of every rollout is a possible end of the
 plan, scored as
@@ -25,7 +26,7 @@ makes ``mpc-p2``'s move (this planner is an ``mpc-p2`` that stands still for lon
 rollouts say it pays), so the plan is never worse than escorting, by its own measure; after
 the victim strayed from a macro-action's predicted path it escorts until the next replan. A
 plan is followed until its chosen end, or ``replan_every`` sensor periods, or until the victim
-strays more than ``replan_tolerance`` (length) from the predicted path, whichever comes first.
+strays more than ``replan_tolerance`` D^ from the predicted path, whichever comes first.
 
 The turning radius under attack is learned, not set: the predictor is asked how tightly an
 attacker holding one spot in the victim's frame can turn it (``AttackPlanner.
@@ -57,10 +58,10 @@ class MacroP2(MPCP2):
     approach_first = False  # getting into place is part of the plan
 
     def __init__(self, trap, seed: int = 0, horizon_s: float = 10.0,
-                 ahead: tuple = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0),
-                 beside: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5),
+                 ahead: tuple = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2),
+                 beside: tuple = (-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6),
                  time_weight: float = 0.05, replan_every: int = 30,
-                 replan_tolerance: float = 0.15,
+                 replan_tolerance: float = 0.06,
                  **options) -> None:
         super().__init__(trap, seed, **options)
         for name, value in (("horizon_s", horizon_s), ("replan_tolerance", replan_tolerance)):
@@ -71,7 +72,7 @@ class MacroP2(MPCP2):
         if int(replan_every) < 1:
             raise ValueError(f"replan_every: must be an integer >= 1 (got {replan_every})")
         self.horizon_s, self.time_weight = float(horizon_s), float(time_weight)
-        self.grid = np.array([(a, b) for a in ahead for b in beside], dtype=float).reshape(-1, 2)
+        self.grid_d = np.array([(a, b) for a in ahead for b in beside], dtype=float).reshape(-1, 2)
         self.replan_every, self.replan_tolerance = int(replan_every), float(replan_tolerance)
 
     def on_reset(self) -> None:
@@ -89,6 +90,8 @@ class MacroP2(MPCP2):
         self.plan: dict | None = None
         # the rollouts run through the full model, compiled like the NLP (or the true victim)
         self.roller = self.knowledge.predictor or self.predictor_for(codegen=self.codegen)
+        self.grid = self.grid_d * self.radius  # victim frame, length units
+        self.tolerance = self.replan_tolerance * self.radius
 
     def stats(self) -> PlannerStats:
         return replace(super().stats(), idle_decisions=self.idle_decisions,
@@ -172,7 +175,7 @@ class MacroP2(MPCP2):
         if plan["kind"] == "escort":
             return True
         expected = plan["path"][plan["age"]]  # the rollout's victim, one period after decision
-        if float(np.hypot(*(d.now.position - expected))) <= self.replan_tolerance:
+        if float(np.hypot(*(d.now.position - expected))) <= self.tolerance:
             return True
         return None
 
