@@ -88,6 +88,18 @@ def _record(position, heading, speed, turn_rate, std, trial, period,
                         rejected)
 
 
+def _motion(position: NDArray, trial: NDArray, period: float) -> tuple[NDArray, NDArray]:
+    """Eq. (10) trial by trial on the finite rows of ``position`` (M, 2): the heading (M,) and
+    speed (M,) of the motion over the last sensor period; NaN where there is none."""
+    heading, speed = np.full(len(trial), np.nan), np.full(len(trial), np.nan)
+    for t in np.unique(trial):
+        ok = np.flatnonzero((trial == t) & np.isfinite(position[:, 0]))
+        if len(ok) >= 3:
+            fd = finite_difference(position[ok], period)
+            heading[ok], speed[ok] = wrap_angle(fd.theta), fd.v
+    return heading, speed
+
+
 def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> VictimRecord:
     """RTS-smoothed victim states at every sensor sample, trial by trial.
 
@@ -114,11 +126,8 @@ def smoothed_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Vi
                 position[r], heading[r], speed[r], std[r] = track_view(kinematics, x, P)
                 if kinematics == "unicycle":
                     omega[r] = x[4]
-        if kinematics == "holonomic":
-            ok = rows[np.isfinite(position[rows, 0])]
-            if len(ok) >= 3:
-                fd = finite_difference(position[ok], period)
-                heading[ok], speed[ok] = wrap_angle(fd.theta), fd.v
+    if kinematics == "holonomic":
+        heading, speed = _motion(position, trial, period)
     turn_rate = omega if kinematics == "unicycle" else None
     return _record(position, heading, speed, turn_rate, std, trial, period, rejected)
 
@@ -161,12 +170,7 @@ def true_record(traj: Trajectory, scenario: Scenario, kinematics: str) -> Victim
     if kinematics == "unicycle":
         heading, speed, turn_rate = pose[:, 2], control[:, 0], control[:, 1]
     else:  # eq. (10) on the true positions, as the estimate is defined (smoothed_record)
-        heading, speed, turn_rate = np.full(len(steps), np.nan), np.full(len(steps), np.nan), None
-        for t in np.unique(trial):
-            rows = np.flatnonzero(trial == t)
-            if len(rows) >= 3:
-                fd = finite_difference(pose[rows, :2], period)
-                heading[rows], speed[rows] = wrap_angle(fd.theta), fd.v
+        (heading, speed), turn_rate = _motion(pose[:, :2], trial, period), None
     return _record(pose[:, :2], heading, speed, turn_rate, np.zeros(len(steps)), trial, period)
 
 
