@@ -302,12 +302,15 @@ def _planner_options(args: argparse.Namespace) -> dict:
     twice = sorted(set(flags) & set(options))
     if twice:
         raise InputError(f"--planner-option {twice[0]}: also given as its own flag")
-    try:  # an unknown or bad --planner-option fails here, named as the user gave it
-        make_planner(args.planner, (0.0, 0.0), **options)
-    except InputError as exc:
-        raise InputError(f"--planner-option {str(exc).lstrip('-')}") from None
+    names = [args.planner] if isinstance(args.planner, str) else args.planner
+    for name in names:
+        try:  # an unknown or bad --planner-option fails here, named as the user gave it
+            make_planner(name, (0.0, 0.0), **options)
+        except InputError as exc:
+            raise InputError(f"--planner-option {str(exc).lstrip('-')}") from None
     options.update(flags)
-    make_planner(args.planner, (0.0, 0.0), **options)  # and a bad flag under its own name
+    for name in names:
+        make_planner(name, (0.0, 0.0), **options)  # and a bad flag under its own name
     return options
 
 
@@ -379,8 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_arguments(p)
     p.add_argument("--model", required=True,
                    help="model file from mpcattack learn (its -excitation.npz beside it)")
-    p.add_argument("--planner", required=True, choices=planners, metavar="NAME",
-                   help=f"the episodes' planner, one of {', '.join(planners)}")
+    p.add_argument("--planner", required=True, choices=planners, metavar="NAME", nargs="+",
+                   help=f"the episodes' planner, one of {', '.join(planners)}; several: "
+                        "--episodes by each of them per trap")
     p.add_argument("--victim", help=victim_help)
     p.add_argument("--traps", default="all",
                    help="'all' (the scenario's traps) or X,Y [X,Y ...]")

@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -109,16 +111,19 @@ def _save_checkpoint(path: Path, key: str, done: dict) -> None:
 
 def refine(
     model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, scenario: Scenario,
-    victim: Victim, planner: str, traps: list[tuple[float, float]], episodes: int = 2,
+    victim: Victim, planner: str | Sequence[str], traps: list[tuple[float, float]],
+    episodes: int = 2,
     rounds: int = 1, seed: int = 1000, planner_options: dict | None = None,
     progress: bool = True, checkpoint: str | Path | None = None,
     param_grid: dict | None = None, n_jobs: int | None = None,
     episode_budget: int = EPISODE_BUDGET, sample_budget: int = SAMPLE_BUDGET,
 ) -> RefinementResult:
-    """``rounds`` rounds of ``episodes`` attack episodes per trap with ``planner``, each round
-    followed by a refit on J (``q_in``, ``q_out``: the samples ``model`` was fitted on) plus
-    all episodes so far. Episode i of a round on any trap uses seed ``seed + i`` (the same
-    seeds every round: the victim's missions differ because the model does). ``param_grid``:
+    """``rounds`` rounds of ``episodes`` attack episodes per trap with ``planner`` (a name, or
+    several: then ``episodes`` by each of them per trap), each round followed by a refit on J
+    (``q_in``, ``q_out``: the samples ``model`` was fitted on) plus all episodes so far.
+    Episode i of a round on any trap uses seed ``seed + i`` (the same seeds every round and for
+    every planner: the victim's missions differ because the model and the planner do).
+    ``planner_options`` go to every planner. ``param_grid``:
     the refits' hyperparameter grid (default: ``model``'s); ``n_jobs``: processes for each
     refit's grid search. ``episode_budget``, ``sample_budget``: at most this many samples from
     one episode, and in the refit set (J first; the episodes' share thinned evenly).
@@ -133,10 +138,13 @@ def refine(
     if model.detection_radius is None or model.detection_angle is None or model.goal is None:
         raise InputError("model: lacks D^, alpha^ or the goal (was it made by mpcattack learn?)")
     base_in, base_out = np.asarray(q_in, dtype=float), np.asarray(q_out, dtype=float)
+    planners = [planner] if isinstance(planner, str) else list(planner)
+    if not planners:
+        raise InputError("planner: give at least one planner for the episodes")
     options = dict(planner_options or {})
     data = hashlib.sha256(base_in.tobytes() + base_out.tobytes()).hexdigest()
     ident = {"model": model.info, "data": data, "scenario": repr(scenario),
-             "victim": getattr(victim, "name", type(victim).__name__), "planner": planner,
+             "victim": getattr(victim, "name", type(victim).__name__), "planner": planners,
              "traps": [list(map(float, t)) for t in traps], "seed": seed,
              "options": options, "grid": param_grid}
     # the checkpoint keeps every episode's raw samples, so the budgets are not part of its key
@@ -144,45 +152,45 @@ def refine(
     path = None if checkpoint is None else Path(checkpoint)
     done = _load_checkpoint(path, key)
     result = RefinementResult(model)
-    bar = tqdm(total=rounds * episodes * len(traps), desc="refinement episodes",
+    bar = tqdm(total=rounds * episodes * len(traps) * len(planners), desc="refinement episodes",
                disable=not progress, leave=False)
     gathered_in, gathered_out = [], []
     current = model
     for r in range(rounds):
-        for trap in traps:
-            for i in range(episodes):
-                name = f"r{r}-t{trap[0]:g}_{trap[1]:g}-e{i}"
-                if name not in done:
-                    res = run_attack(scenario, victim, planner, knowledge_from(current),
-                                     trap, seed + i, options)
-                    qi, qo = episode_samples(res.trajectory, scenario, current.kinematics,
-                                             current.detection_radius, current.detection_angle,
-                                             current.goal)
-                    m = res.metrics
-                    row = {"round": r, "trap": [float(t) for t in trap], "seed": seed + i,
-                           "success": bool(m["success"]), "path_ratio": m["path_ratio"],
-                           "outcome": m.get("outcome"),
-                           "distance_to_trap": m.get("distance_to_trap"),
-                           "samples": int(len(qi))}
-                    done[name] = (qi, qo, row)
-                    if path is not None:
-                        _save_checkpoint(path, key, done)
-                qi, qo, row = done[name]
-                if len(qi):  # how well the model that drove the episode predicted it
-                    err = current.predict(qi)[:, 1] - qo[:, 1]
-                    row = {**row, "delta_theta_rmse": float(np.sqrt(np.mean(err**2)))}
-                keep = thin(len(qi), episode_budget)
-                result.episodes.append({**row, "kept": int(len(keep))})
-                gathered_in.append(qi[keep])
-                gathered_out.append(qo[keep])
-                bar.update()
+        for trap, who, i in product(traps, planners, range(episodes)):
+            name = f"r{r}-{who}-t{trap[0]:g}_{trap[1]:g}-e{i}"
+            if name not in done:
+                res = run_attack(scenario, victim, who, knowledge_from(current),
+                                 trap, seed + i, options)
+                qi, qo = episode_samples(res.trajectory, scenario, current.kinematics,
+                                         current.detection_radius, current.detection_angle,
+                                         current.goal)
+                m = res.metrics
+                row = {"round": r, "planner": who, "trap": [float(t) for t in trap],
+                       "seed": seed + i,
+                       "success": bool(m["success"]), "path_ratio": m["path_ratio"],
+                       "outcome": m.get("outcome"),
+                       "distance_to_trap": m.get("distance_to_trap"),
+                       "samples": int(len(qi))}
+                done[name] = (qi, qo, row)
+                if path is not None:
+                    _save_checkpoint(path, key, done)
+            qi, qo, row = done[name]
+            if len(qi):  # how well the model that drove the episode predicted it
+                err = current.predict(qi)[:, 1] - qo[:, 1]
+                row = {**row, "delta_theta_rmse": float(np.sqrt(np.mean(err**2)))}
+            keep = thin(len(qi), episode_budget)
+            result.episodes.append({**row, "kept": int(len(keep))})
+            gathered_in.append(qi[keep])
+            gathered_out.append(qo[keep])
+            bar.update()
         pool_in, pool_out = np.vstack(gathered_in), np.vstack(gathered_out)
         keep = thin(len(pool_in), sample_budget - len(base_in))
         added = int(len(keep))
         all_in = np.vstack([base_in, pool_in[keep]])
         all_out = np.vstack([base_out, pool_out[keep]])
         current = refit(model, all_in, all_out,
-                        {**model.info, "refined": {"planner": planner, "round": r + 1,
+                        {**model.info, "refined": {"planner": planners, "round": r + 1,
                                                    "episodes": len(result.episodes),
                                                    "seed": seed, "options": options,
                                                    "episode_budget": episode_budget,

@@ -165,3 +165,23 @@ def with_rollout_error(metrics: dict, model, oracle_model, scenario: Scenario, v
     learned, oracle = rollout_errors([model, oracle_model], scenario, victim, seed=seed)
     return {**metrics, "rollout_error": learned,
             "oracle": {**metrics.get("oracle", {}), "rollout_error": oracle}}
+
+
+def error_table(names: list[str], results: list[dict]) -> str:
+    """Markdown: one row per model of :func:`rollout_errors`' ``results``, named ``names``."""
+    horizons = [f"{h:g}" for h in HORIZONS_S]
+    unit = results[0]["unit"]
+    head = (["model"] + [f"{kind} {h} s" for kind in KINDS for h in horizons]
+            + [f"push after {PUSH_HORIZON_S:g} s (true)", "push on the true side"])
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for name, r in zip(names, results, strict=True):
+        cells = [name]
+        for kind in KINDS:
+            cells += [f"{r[kind][h]['median']:.3g} ({r[kind][h]['p90']:.3g})" for h in horizons]
+        push = r["push"]
+        cells += [f"{push['predicted_median']:.3g} ({push['true_median']:.3g})",
+                  f"{100 * push['same_side']:.0f} %"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return (f"Position error of f^'s rollout against the true victim, median (p90), {unit}; "
+            f"{results[0]['episodes']} episodes of each kind, seed {results[0]['seed']}.\n\n"
+            + "\n".join(lines))

@@ -75,7 +75,8 @@ def test_refine_refits_on_J_plus_the_episode_and_resumes(dwa_learning, tmp_path,
         base.detection_radius, base.detection_angle, base.goal)
     # the refit is exactly a fit on J plus the episode's samples, thinned to the budget
     with np.load(ckpt) as saved:
-        qi, qo = saved["r0-t-10_15-e0/q_in"], saved["r0-t-10_15-e0/q_out"]
+        qi = saved["r0-sampling-shortest-t-10_15-e0/q_in"]
+        qo = saved["r0-sampling-shortest-t-10_15-e0/q_out"]
     assert len(qi) == episode["samples"]  # the checkpoint keeps every sample
     again = refit(base, np.vstack([data.q_in, qi[keep]]), np.vstack([data.q_out, qo[keep]]), {},
                   GRID)
@@ -228,6 +229,53 @@ def test_the_refit_set_is_bounded_whatever_an_episode_yields(dwa_learning, monke
     expected = np.concatenate([np.arange(j), pool[refinement.thin(len(pool), 300)]])
     np.testing.assert_array_equal(fitted["q_in"], data.q_in[expected])
     np.testing.assert_array_equal(fitted["q_out"], data.q_out[expected])
+
+
+def test_several_planners_each_run_their_episodes_on_every_trap(dwa_learning, monkeypatch):
+    """``planner`` as a list: per round, every trap gets ``episodes`` episodes by each planner
+    (same seeds for each), each row names its planner, and the one refit pools them all."""
+    data, base = dwa_learning.dataset, dwa_learning.model
+    calls = []
+
+    class Episode:
+        trajectory = None
+        metrics = {"success": True, "path_ratio": 1.1, "outcome": "trap"}
+
+    def fake_attack(scenario, victim, planner, knowledge, trap, seed, options):
+        calls.append((planner, tuple(trap), seed))
+        return Episode()
+
+    sizes = iter(range(5, 50, 5))
+
+    def fake_samples(*args):
+        n = next(sizes)
+        return data.q_in[:n], data.q_out[:n]
+
+    fitted = []
+    monkeypatch.setattr(refinement, "run_attack", fake_attack)
+    monkeypatch.setattr(refinement, "episode_samples", fake_samples)
+    monkeypatch.setattr(refinement, "refit",
+                        lambda model, q_in, q_out, info, *a, **k: fitted.append(
+                            (len(q_in), info["refined"]["planner"])) or base)
+    traps = [(5.0, 12.0), TRAP]
+    result = refine(base, data.q_in, data.q_out, load_scenario("paper-sim"), make_victim("dwa"),
+                    ["simple", "mpc-p1"], traps, episodes=2, seed=7, progress=False,
+                    sample_budget=len(data.q_in) + 1000)
+    assert calls == [(p, t, s) for t in traps for p in ("simple", "mpc-p1") for s in (7, 8)]
+    assert [e["planner"] for e in result.episodes] == [c[0] for c in calls]
+    assert [e["samples"] for e in result.episodes] == list(range(5, 45, 5))
+    assert fitted == [(len(data.q_in) + sum(range(5, 45, 5)), ["simple", "mpc-p1"])]
+
+
+def test_refine_cli_checks_the_options_on_every_planner(learned_files, tmp_path, capsys,
+                                                        monkeypatch):
+    """``idle_tolerance`` is an option of mpc-p2, not of mpc-p1: refused before any work."""
+    monkeypatch.setattr(refinement, "refine", lambda *a, **k: pytest.fail("work started"))
+    code = main(["refine", "paper-sim", "--model", str(learned_files), "--planner", "mpc-p2",
+                 "mpc-p1", "--planner-option", "idle_tolerance=0.5",
+                 "--out", str(tmp_path / "r.npz")])
+    captured = capsys.readouterr()
+    check_error(code, captured.out, captured.err, ["--planner-option", "idle_tolerance"])
 
 
 def test_refine_budgets_below_J_are_refused(dwa_learning):

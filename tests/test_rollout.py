@@ -7,7 +7,13 @@ import pytest
 
 from mpcattack.geometry import in_detection_area
 from mpcattack.model.prediction import BatchPredictor, VictimOracle
-from mpcattack.rollout import Episodes, position_errors, rollout_error, sample_episodes
+from mpcattack.rollout import (
+    Episodes,
+    error_table,
+    position_errors,
+    rollout_error,
+    sample_episodes,
+)
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 
@@ -80,3 +86,23 @@ def test_learned_model_rollout_error_has_every_horizon_and_grows(dwa_learning):
         assert all(r[kind][h]["median"] <= r[kind][h]["p90"] for h in ("1", "2", "3", "5"))
     # a standing attacker half a sector ahead pushes the true DWA victim sideways
     assert r["push"]["true_median"] > 0.05
+
+
+def test_error_table_rows_hold_each_models_numbers_in_the_header_order():
+    # two hand-made results: errors h/10 (median) and h/5 (p90) standing, h/20 and h/10 moving
+    def result(scale):
+        out = {"episodes": 60, "seed": 0, "unit": "m",
+               "push": {"horizon_s": 3.0, "true_median": 0.35, "predicted_median": 0.05 * scale,
+                        "same_side": 0.8}}
+        for kind, k in (("standing", 10), ("moving", 20)):
+            out[kind] = {h: {"median": scale * float(h) / k, "p90": scale * 2 * float(h) / k}
+                         for h in ("1", "2", "3", "5")}
+        return out
+
+    lines = error_table(["a.npz", "b.npz"], [result(1), result(2)]).splitlines()
+    head = [c.strip() for c in lines[2].strip("|").split("|")]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines[4:]]
+    assert head[1] == "standing 1 s" and head[8] == "moving 5 s"
+    assert rows[0][:4] == ["a.npz", "0.1 (0.2)", "0.2 (0.4)", "0.3 (0.6)"]
+    assert rows[1][8] == "0.5 (1)"  # moving 5 s: 2 * 5 / 20, p90 twice that
+    assert rows[1][9:] == ["0.1 (0.35)", "80 %"]
