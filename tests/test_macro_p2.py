@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from parallel import in_processes
 
+from mpcattack.errors import InputError
 from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.geometry import dubins_length
+from mpcattack.registry import make_planner
 from mpcattack.scenarios import load_scenario
 from mpcattack.victims import make_victim
 
@@ -95,3 +97,14 @@ def test_macro_p2s_waypoints_and_tolerance_scale_with_the_learned_radius(dwa_lea
     assert reach.min() == pytest.approx(0.2 * radius)
     assert reach.max() == pytest.approx(np.hypot(1.2, 0.6) * radius)
     assert planner.tolerance == pytest.approx(0.06 * radius)
+
+
+@pytest.mark.parametrize(("option", "value", "message"), [
+    ("escort_every", 0, r"^--escort_every: must be an integer >= 1 \(got 0\)"),
+    ("replan_every", -3, r"^--replan_every: must be an integer >= 1 \(got -3\)"),
+    ("togo_weight", 0.0, r"^--togo_weight: must be in \(0, 1\] \(got 0.0\)"),
+    ("togo_weight", 1.5, r"^--togo_weight: must be in \(0, 1\] \(got 1.5\)"),
+])
+def test_macro_p2_refuses_bad_cadences_and_cost_to_go_weights(option, value, message):
+    with pytest.raises(InputError, match=message):
+        make_planner("macro-p2", (5.0, 12.0), **{option: value})

@@ -26,7 +26,11 @@ makes ``mpc-p2``'s move (this planner is an ``mpc-p2`` that stands still for lon
 rollouts say it pays), so the plan is never worse than escorting, by its own measure; after
 the victim strayed from a macro-action's predicted path it escorts until the next replan. A
 plan is followed until its chosen end, or ``replan_every`` sensor periods, or until the victim
-strays more than ``replan_tolerance`` D^ from the predicted path, whichever comes first.
+strays more than ``replan_tolerance`` D^ from the predicted path, whichever comes first; an
+escort runs for ``escort_every`` periods before the next replan. ``togo_weight`` (in (0, 1])
+scales the cost-to-go: below 1 it prices the rest of the attack below an escort's, so standing
+and waiting win more often (docs/decisions/long-horizon.md: what that does to the active ratio
+and to the active count).
 
 The turning radius under attack is learned, not set: the predictor is asked how tightly an
 attacker holding one spot in the victim's frame can turn it (``AttackPlanner.
@@ -61,7 +65,7 @@ class MacroP2(MPCP2):
                  ahead: tuple = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2),
                  beside: tuple = (-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6),
                  time_weight: float = 0.05, replan_every: int = 30,
-                 replan_tolerance: float = 0.06,
+                 replan_tolerance: float = 0.06, escort_every: int = 30, togo_weight: float = 1.0,
                  **options) -> None:
         super().__init__(trap, seed, **options)
         for name, value in (("horizon_s", horizon_s), ("replan_tolerance", replan_tolerance)):
@@ -69,11 +73,16 @@ class MacroP2(MPCP2):
                 raise ValueError(f"{name}: must be > 0 (got {value})")
         if time_weight < 0:
             raise ValueError(f"time_weight: must be >= 0 (got {time_weight})")
-        if int(replan_every) < 1:
-            raise ValueError(f"replan_every: must be an integer >= 1 (got {replan_every})")
+        for name, value in (("replan_every", replan_every), ("escort_every", escort_every)):
+            if int(value) < 1:
+                raise ValueError(f"{name}: must be an integer >= 1 (got {value})")
+        if not (np.isfinite(togo_weight) and 0 < togo_weight <= 1):
+            raise ValueError(f"togo_weight: must be in (0, 1] (got {togo_weight})")
         self.horizon_s, self.time_weight = float(horizon_s), float(time_weight)
         self.grid_d = np.array([(a, b) for a in ahead for b in beside], dtype=float).reshape(-1, 2)
         self.replan_every, self.replan_tolerance = int(replan_every), float(replan_tolerance)
+        self.escort_every = int(escort_every)
+        self.togo_weight = float(togo_weight)
 
     def on_reset(self) -> None:
         super().on_reset()
@@ -105,7 +114,7 @@ class MacroP2(MPCP2):
         steps = dubins_length(poses, self.trap, self.turn_radius) / (speed * self.period)
         gap = np.maximum(np.hypot(*(attacker - poses[:, :2]).T) - 0.6 * self.radius, 0.0)
         catch = gap / (max(self.mu - speed, 0.1 * self.mu) * self.period)
-        return steps + catch
+        return self.togo_weight * (steps + catch)
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         away = d.attacker - d.next_pose[:2]
@@ -163,7 +172,7 @@ class MacroP2(MPCP2):
 
     def _escort(self, d: Decision) -> NDArray[np.float64]:
         """Escort (mpc-p2's move) until the next replan."""
-        self.plan = {"kind": "escort", "age": 0, "end": self.replan_every}
+        self.plan = {"kind": "escort", "age": 0, "end": self.escort_every}
         return self._follow(d)
 
     def _keep_plan(self, d: Decision) -> bool | None:
