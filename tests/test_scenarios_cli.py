@@ -203,6 +203,10 @@ BAD = {
         _set("victim.obstacle_memory=-1"),
         ["victim.obstacle_memory", ">= 0 and <= 3600", "-1"],
     ),
+    "set_sweep_beyond_D": (
+        _set("learning.sweep_distance=1.2"),
+        ["learning.sweep_distance", "> 0 and <= 1", "1.2"],
+    ),
     "set_misspelt_field": (
         _set("victim.dwa.heading_wieght=0.2"),
         ["victim.dwa.heading_wieght", "unknown field"],

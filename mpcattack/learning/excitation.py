@@ -16,8 +16,8 @@ through the stages of Algorithm 1:
    goes straight to the sweeps. The probe comes in rather than sweeping at a fixed distance
    because a potential field pushes hardly at all near D, and it comes from the side of
    straight behind because a push along the motion shows no turn;
-3. *sweep_high* / *sweep_low* (lines 5-9): at 0.9 D^, sweep the bearing from +100 / -100 deg
-   towards the heading by ``sweep_step`` until the victim reacts -> alpha^;
+3. *sweep_high* / *sweep_low* (lines 5-9): at ``sweep_distance`` D^, sweep the bearing from
+   +100 / -100 deg towards the heading by ``sweep_step`` until the victim reacts -> alpha^;
 4. between stages the attacker *retreats* out of the sector and records the victim's straight,
    goal-bound segments (the tracks T_r that give p^_g, line 10);
 5. *collect* (lines 12-15): ``n_samples`` placements at random distance and bearing inside the
@@ -210,7 +210,8 @@ class ExcitationPlanner:
             self._enter("place", bearing=BEHIND, distance=1.1 * self.D_hat)
         elif stage in ("sweep_high", "sweep_low"):
             sign = 1.0 if stage == "sweep_high" else -1.0
-            self._enter("place", bearing=sign * SWEEP_START, distance=0.9 * self.D_hat)
+            self._enter("place", bearing=sign * SWEEP_START,
+                        distance=self.sc.learning.sweep_distance * self.D_hat)
         else:
             self._enter("collect", target=self._random_posture(), count=0)
 

@@ -334,6 +334,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         t.integer("score_folds", ge=2, le=20, default=5),
         t.boolean("with_obstacles", default=False),
         t.string("excitation", ("algorithm1", "dwell"), default="algorithm1"),
+        t.number("sweep_distance", gt=0, le=1, default=0.9),
     )
     t.finish()
 

@@ -159,6 +159,7 @@ class LearningConfig:
     score_folds: int  # K of the K-fold out-of-fold predictions that score the model
     with_obstacles: bool  # learn among the static obstacles (default: in the open, as the paper)
     excitation: str = "algorithm1"  # "algorithm1": the paper's; "dwell": plus dwell probes
+    sweep_distance: float = 0.9  # share of D^ at which the bearing sweeps (alpha^) are made
 
 
 @dataclass(frozen=True)
