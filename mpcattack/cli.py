@@ -290,8 +290,8 @@ def _save_attack(traj: Trajectory, metrics: dict, scenario: Scenario, out: Path)
 
 
 def _planner_options(args: argparse.Namespace) -> dict:
-    """Options the chosen planner takes from the command line (only those given), checked on
-    the planner before any work starts."""
+    """Options the chosen planner (or each of ``refine``'s planners) takes from the command
+    line (only those given), checked on every one of them before any work starts."""
     from mpcattack.experiment import parse_planner_options
     from mpcattack.registry import make_planner
 
@@ -302,16 +302,13 @@ def _planner_options(args: argparse.Namespace) -> dict:
     twice = sorted(set(flags) & set(options))
     if twice:
         raise InputError(f"--planner-option {twice[0]}: also given as its own flag")
-    names = [args.planner] if isinstance(args.planner, str) else args.planner
-    for name in names:
+    for name in [args.planner] if isinstance(args.planner, str) else args.planner:
         try:  # an unknown or bad --planner-option fails here, named as the user gave it
             make_planner(name, (0.0, 0.0), **options)
         except InputError as exc:
             raise InputError(f"--planner-option {str(exc).lstrip('-')}") from None
-    options.update(flags)
-    for name in names:
-        make_planner(name, (0.0, 0.0), **options)  # and a bad flag under its own name
-    return options
+        make_planner(name, (0.0, 0.0), **options, **flags)  # and a bad flag under its own name
+    return {**options, **flags}
 
 
 def _scenario_arguments(p: argparse.ArgumentParser) -> None:

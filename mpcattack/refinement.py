@@ -112,8 +112,7 @@ def _save_checkpoint(path: Path, key: str, done: dict) -> None:
 def refine(
     model: AvoidanceModel, q_in: ArrayLike, q_out: ArrayLike, scenario: Scenario,
     victim: Victim, planner: str | Sequence[str], traps: list[tuple[float, float]],
-    episodes: int = 2,
-    rounds: int = 1, seed: int = 1000, planner_options: dict | None = None,
+    episodes: int = 2, rounds: int = 1, seed: int = 1000, planner_options: dict | None = None,
     progress: bool = True, checkpoint: str | Path | None = None,
     param_grid: dict | None = None, n_jobs: int | None = None,
     episode_budget: int = EPISODE_BUDGET, sample_budget: int = SAMPLE_BUDGET,
@@ -167,8 +166,8 @@ def refine(
                                          current.goal)
                 m = res.metrics
                 row = {"round": r, "planner": who, "trap": [float(t) for t in trap],
-                       "seed": seed + i,
-                       "success": bool(m["success"]), "path_ratio": m["path_ratio"],
+                       "seed": seed + i, "success": bool(m["success"]),
+                       "path_ratio": m["path_ratio"],
                        "outcome": m.get("outcome"),
                        "distance_to_trap": m.get("distance_to_trap"),
                        "samples": int(len(qi))}
