@@ -13,6 +13,7 @@ from mpcattack.experiment import knowledge_from, run_attack
 from mpcattack.geometry import dubins_length
 from mpcattack.registry import make_planner
 from mpcattack.scenarios import load_scenario
+from mpcattack.tracking import VictimEstimate
 from mpcattack.victims import make_victim
 
 
@@ -108,3 +109,60 @@ def test_macro_p2s_waypoints_and_tolerance_scale_with_the_learned_radius(dwa_lea
 def test_macro_p2_refuses_bad_cadences_and_cost_to_go_weights(option, value, message):
     with pytest.raises(InputError, match=message):
         make_planner("macro-p2", (5.0, 12.0), **{option: value})
+
+
+def _planner(model, oracle: bool = False):
+    sc = load_scenario("paper-sim")
+    planner = make_planner("macro-p2", (5.0, 12.0))
+    planner.reset(sc, knowledge_from(model, sc, oracle=oracle,
+                                     victim=make_victim("dwa") if oracle else None))
+    return planner
+
+
+def test_macro_p2s_score_counts_moves_time_and_27d_only_from_the_attacks_start(dwa_learning):
+    """One hand-made rollout of four instants: the victim stands 3 m from the trap, then at
+    it; the attacker moves every period, 6 m off (beyond eta_2 = 5 m) at the first instant and
+    1 m off after. With the first instant outside the attack, its move and its (27d) breach
+    are free: ending at the trap (instant 2) costs the two moves and two periods counted,
+    nothing to go, and after the trap nothing is scored."""
+    planner = _planner(dwa_learning.model)
+    planner.turn_radius = 1.0
+    trap = planner.trap
+    victim = np.array([[[*(trap + (3.0, 0.0)), 0.0], [*(trap + (3.0, 0.0)), 0.0],
+                        [*trap, 0.0], [*trap, 0.0]]])
+    attacker = victim[:, :, :2] + np.array([[[0.0, 6.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]]])
+    attacker[0, 2:, 0] += [0.5, 1.0]  # it keeps moving along
+    origin = attacker[0, 0] - (0.5, 0.0)
+    counted = np.array([[False, True, True, True]])
+    cost = planner.score(victim, attacker, origin, 0.6, counted)[0]
+    tw = planner.time_weight
+    assert cost[0] == np.inf and cost[3] == np.inf
+    assert cost[2] == pytest.approx(2 + 2 * tw)
+    togo = planner.cost_to_go(victim[0, 1:2], attacker[0, 1:2], 0.6)[0]
+    assert cost[1] == pytest.approx(1 + tw + togo)
+    # counted from the first instant, the breach of eta_2 there rules the rollout out
+    assert np.all(planner.score(victim, attacker, origin, 0.6) == np.inf)
+
+
+def test_macro_p2_waits_for_a_victim_on_its_far_side_from_the_trap(dwa_learning):
+    """Planning with the true victim, seen at (2, 2) on its way to (12, 12): the wait spot is
+    on the wait grid (on T_g's normal at a multiple of D / 4, within 0.6 D of T_g, between
+    D + eta ahead of the victim and D / 2 past p_e), and on T_g's right: the trap (5, 12) is
+    on its left, and a DWA victim turns away from what it senses."""
+    planner = _planner(dwa_learning.model, oracle=True)
+    now = VictimEstimate(np.array([2.0, 2.0, np.pi / 4]), np.array([0.6, 0.0, 0.0]))
+    spot = planner.before_attack(now, np.array([12.0, 0.0]))
+    assert planner.wait_target is not None and np.array_equal(spot, planner.wait_target)
+    u = np.array([1.0, 1.0]) / np.sqrt(2.0)
+    along, beside = float(spot @ u), float(spot @ (-u[1], u[0]))
+    radius, eta = planner.radius, planner.eta
+    ahead = (along - 2.0 * np.sqrt(2.0) - radius - eta) / (0.25 * radius)
+    assert ahead == pytest.approx(round(ahead), abs=1e-9) and ahead > -1e-9
+    assert along <= 8.5 * np.sqrt(2.0) + 0.5 * radius + 1e-9
+    assert -0.6 * radius - 1e-9 <= beside < 0.0
+    assert beside / (0.2 * radius) == pytest.approx(round(beside / (0.2 * radius)), abs=1e-9)
+    # the attack starts once the victim comes within D + eta of the waiting attacker
+    close = VictimEstimate(np.array([*(spot - (radius + eta - 0.05) * u), np.pi / 4]),
+                           np.array([0.6, 0.0, 0.0]))
+    assert planner.before_attack(close, spot) is None
+    assert planner.entry_rule == "wait spot"

@@ -226,12 +226,12 @@ class AttackPlanner:
         if now is None:
             return np.zeros(2)
         if self.phase == "wait":
-            self._reachable_start(now, p_a)
-            if self._entered(now.position):
+            target = self.before_attack(now, p_a)
+            if target is None:
                 self.phase = "approach" if self.approach_first else "attack"
                 self.attack_start = observation.step
             else:
-                return self.velocity_to(p_a, self._waiting_target(now.pose))
+                return self.velocity_to(p_a, target)
         tic = time.perf_counter()
         nxt_pose, nxt_vel = self.predictor.step(now.pose, now.vel, p_a)
         d = Decision(observation.step, now, nxt_pose[0], nxt_vel[0], p_a)
@@ -258,6 +258,15 @@ class AttackPlanner:
         self.monitor.roll(self.predictor, p_a)
 
     # ---- for subclasses -------------------------------------------------------------------
+    def before_attack(self, now: VictimEstimate, p_a: NDArray[np.float64]
+                      ) -> NDArray[np.float64] | None:
+        """Before a_s: where the attacker goes (2,), or None when the attack starts now.
+        Algorithm 2's rule: wait (or shadow) for the victim at p_s, start when it enters."""
+        self._reachable_start(now, p_a)
+        if self._entered(now.position):
+            return None
+        return self._waiting_target(now.pose)
+
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         """Attacker velocity (2,) for the decision ``d`` (the attack is running)."""
         raise NotImplementedError

@@ -45,6 +45,7 @@ approach first).
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -56,6 +57,8 @@ from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc_p2 import MPCP2
 from mpcattack.protocols import PlannerStats
 
+WAIT_AHEAD = 12  # spots along T_g on the wait grid, every D^ / 4: 3 D^ of track
+
 
 class MacroP2(MPCP2):
     name = "macro-p2"
@@ -66,7 +69,7 @@ class MacroP2(MPCP2):
                  beside: tuple = (-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6),
                  time_weight: float = 0.05, replan_every: int = 30,
                  replan_tolerance: float = 0.06, escort_every: int = 30, togo_weight: float = 1.0,
-                 **options) -> None:
+                 plan_wait: bool = True, **options) -> None:
         super().__init__(trap, seed, **options)
         for name, value in (("horizon_s", horizon_s), ("replan_tolerance", replan_tolerance)):
             if not (np.isfinite(value) and value > 0):
@@ -83,6 +86,7 @@ class MacroP2(MPCP2):
         self.replan_every, self.replan_tolerance = int(replan_every), float(replan_tolerance)
         self.escort_every = int(escort_every)
         self.togo_weight = float(togo_weight)
+        self.plan_wait = bool(plan_wait)
 
     def on_reset(self) -> None:
         super().on_reset()
@@ -91,6 +95,8 @@ class MacroP2(MPCP2):
         self.delta = self.sc.attack.arrival_tolerance
         self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
         self.active_decisions = 0  # the L0 count of P2, as the planner executes it
+        self.wait_target: NDArray[np.float64] | None = None  # the spot of a wait plan
+        self.wait_age = 0  # periods since the wait plan was chosen
 
     def on_knowledge(self) -> None:
         """The NLP (``RecedingHorizon``) and the macro-action rollouts, from what the planner
@@ -145,23 +151,7 @@ class MacroP2(MPCP2):
         waypoints = np.vstack([d.attacker, *current, grid])
         victim, attacker = self.roller.waypoint_rollouts(
             d.next_pose, d.next_vel, d.attacker, waypoints, self.n_roll, self.reach)
-        k, n = victim.shape[:2]
-        moves = np.hypot(*np.diff(np.concatenate([np.tile(d.attacker, (k, 1, 1)), attacker],
-                                                 axis=1), axis=1).transpose(2, 0, 1))
-        active = np.cumsum(moves > 1e-9, axis=1)
-        gap = np.hypot(*(attacker - victim[:, :, :2]).transpose(2, 0, 1))
-        at_goal = np.hypot(*(victim[:, :, :2] - self.goal).transpose(2, 0, 1)) <= (
-            self.sc.victim.goal_tolerance)
-        # clear of the static obstacles at every period (its moves, at most mu T~, are shorter
-        # than the attacker's diameter in the presets, so the path between is clear too)
-        ok = np.cumprod((gap >= self.eta) & (gap <= self.eta_max) & ~at_goal
-                        & self.clear_of_statics(attacker), axis=1) > 0
-        arrived = self.trap_distance(victim.reshape(-1, 3)[:, :2]).reshape(k, n) <= self.delta
-        togo = self.cost_to_go(victim.reshape(-1, 3), attacker.reshape(-1, 2), speed)
-        togo = np.where(arrived, 0.0, togo.reshape(k, n))
-        after = np.cumsum(arrived, axis=1) - arrived > 0  # instants after the trap was reached
-        cost = active + self.time_weight * (np.arange(n) + 1) + togo
-        cost = np.where(ok & ~after, cost, np.inf)
+        cost = self.score(victim, attacker, d.attacker, speed)
         b, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
         escort = float(self.cost_to_go(d.next_pose[None], d.attacker[None], speed)[0])
         if not cost[b, j] < escort:
@@ -169,6 +159,90 @@ class MacroP2(MPCP2):
         self.plan = {"kind": "macro", "age": 0, "end": int(j), "waypoint": waypoints[b],
                      "path": victim[b, :, :2]}
         return self._follow(d)
+
+    def score(self, victim: NDArray, attacker: NDArray, origin: NDArray, speed: float,
+              counted: NDArray | None = None) -> NDArray[np.float64]:
+        """The cost (k, n) of ending each of k rollouts (victim poses (k, n, 3), attacker
+        positions (k, n, 2), from ``origin`` (2,)) at each instant: its active steps, the price
+        on time and the cost-to-go, inf where a constraint failed by then or the trap was
+        reached before. ``counted`` (k, n): the instants that belong to the attack (None: all);
+        moves and time before them are free, and (27d) holds from them on."""
+        k, n = victim.shape[:2]
+        counted = np.ones((k, n), dtype=bool) if counted is None else counted
+        moves = np.hypot(*np.diff(np.concatenate([np.tile(origin, (k, 1, 1)), attacker],
+                                                 axis=1), axis=1).transpose(2, 0, 1))
+        active = np.cumsum((moves > 1e-9) & counted, axis=1)
+        gap = np.hypot(*(attacker - victim[:, :, :2]).transpose(2, 0, 1))
+        at_goal = np.hypot(*(victim[:, :, :2] - self.goal).transpose(2, 0, 1)) <= (
+            self.sc.victim.goal_tolerance)
+        band = (gap >= self.eta) & (gap <= self.eta_max)
+        # clear of the static obstacles at every period (its moves, at most mu T~, are shorter
+        # than the attacker's diameter in the presets, so the path between is clear too)
+        ok = np.cumprod((band | ~counted) & ~at_goal & self.clear_of_statics(attacker),
+                        axis=1) > 0
+        arrived = self.trap_distance(victim.reshape(-1, 3)[:, :2]).reshape(k, n) <= self.delta
+        togo = self.cost_to_go(victim.reshape(-1, 3), attacker.reshape(-1, 2), speed)
+        togo = np.where(arrived, 0.0, togo.reshape(k, n))
+        after = np.cumsum(arrived, axis=1) - arrived > 0  # instants after the trap was reached
+        cost = active + self.time_weight * np.cumsum(counted, axis=1) + togo
+        return np.where(ok & counted & ~after, cost, np.inf)
+
+    def before_attack(self, now, p_a):
+        """With a planned start and ``plan_wait``: the attacker may instead wait on a spot
+        ahead of the victim beside T_g, chosen by the same rollouts (:meth:`_plan_wait`), and
+        the attack starts when the victim comes within D^ + eta of it; otherwise, and when no
+        such spot beats the escort from the planned start p_s, the start rule of every MPC
+        planner."""
+        if not (self.plan_wait and self.planned_start):
+            return super().before_attack(now, p_a)
+        self._reachable_start(now, p_a)  # the fallback start p_s, kept current
+        speed = float(now.vel[0])
+        if speed > 0.0 and self.turn_radius is not None and self.wait_age % self.replan_every == 0:
+            tic = time.perf_counter()
+            self.wait_target = self._plan_wait(now, p_a, speed)
+            self.plan_ms.append(1e3 * (time.perf_counter() - tic))  # a decision's compute too
+        self.wait_age += speed > 0.0
+        if self.wait_target is None:
+            return None if self._entered(now.position) else self._waiting_target(now.pose)
+        u = self.track_dir
+        if np.hypot(*(now.position - p_a)) <= self.radius + self.eta or float(
+                (now.position - self.wait_target) @ u) >= 0.0:
+            self.entry_rule = "wait spot"
+            self.start_lead = float((self.entry.position - now.position) @ u)
+            return None
+        return self.wait_target
+
+    def _plan_wait(self, now, p_a: NDArray, speed: float) -> NDArray[np.float64] | None:
+        """The best spot to wait on, or None: a grid of spots ahead of the victim along T_g
+        (``WAIT_AHEAD`` of them every D^ / 4, from D^ + eta ahead of it, none more than D^ / 2
+        past p_e) and beside it (``beside`` D^), each rolled out over twice ``horizon_s`` with
+        the attacker going there at mu and standing and the victim driving on; the attack
+        counts from the instant the victim is within D^ + eta. A spot is chosen when its best
+        cost beats the escort's from the planned start p_s. The grid's shape is fixed, so the
+        batched rollout is built (and compiled) once."""
+        u = self.track_dir
+        left = np.array([-u[1], u[0]])
+        along_v = float((now.position - self.start) @ u)
+        along_e = float((self.entry.position - self.start) @ u)
+        alongs = along_v + self.radius + self.eta + 0.25 * self.radius * np.arange(WAIT_AHEAD)
+        beside = np.unique(self.grid_d[:, 1]) * self.radius
+        spots = (self.start + alongs[:, None, None] * u
+                 + beside[None, :, None] * left).reshape(-1, 2)
+        usable = (np.repeat(alongs, len(beside)) <= along_e + 0.5 * self.radius) & (
+            self.clear_of_statics(spots))
+        if not usable.any():
+            return None
+        victim, attacker = self.roller.waypoint_rollouts(now.pose, now.vel, p_a, spots,
+                                                         2 * self.n_roll, self.reach)
+        near = np.hypot(*(attacker - victim[:, :, :2]).transpose(2, 0, 1)) <= (
+            self.radius + self.eta)
+        cost = self.score(victim, attacker, p_a, speed, np.cumsum(near, axis=1) > 0)
+        cost[~usable] = np.inf
+        b, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        start = np.array([*self.start_point, np.arctan2(u[1], u[0])])
+        escort = float(self.cost_to_go(start[None], (self.start_point + self.start_offset)[None],
+                                       speed)[0])
+        return spots[b] if cost[b, j] < escort else None
 
     def _escort(self, d: Decision) -> NDArray[np.float64]:
         """Escort (mpc-p2's move) until the next replan."""
