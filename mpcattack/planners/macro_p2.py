@@ -116,11 +116,24 @@ class MacroP2(MPCP2):
 
     def cost_to_go(self, poses: NDArray, attacker: NDArray, speed: float) -> NDArray:
         """Active steps (n,) an always-moving escort still needs: the victim's turn-then-line
-        path to the trap at ``speed``, and the attacker's catch-up to pushing distance."""
+        path to the trap at ``speed``, and the attacker's catch-up to the spot it pushes from
+        (:meth:`pushing_spot`)."""
         steps = dubins_length(poses, self.trap, self.turn_radius) / (speed * self.period)
-        gap = np.maximum(np.hypot(*(attacker - poses[:, :2]).T) - 0.6 * self.radius, 0.0)
+        gap = np.hypot(*(attacker - self.pushing_spot(poses)).T)
         catch = gap / (max(self.mu - speed, 0.1 * self.mu) * self.period)
         return self.togo_weight * (steps + catch)
+
+    def pushing_spot(self, poses: NDArray) -> NDArray[np.float64]:
+        """Where an escort pushes victims at ``poses`` (n, 3) toward the trap from (n, 2):
+        0.6 D^ out, half the sector's half-angle off the heading, on the side away from the
+        trap (a victim turns away from what it senses)."""
+        heading = np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+        to_trap = self.trap - poses[:, :2]
+        left = heading[:, 0] * to_trap[:, 1] - heading[:, 1] * to_trap[:, 0] > 0
+        half = 0.5 * max(abs(self.alpha[0]), abs(self.alpha[1]))
+        bearing = poses[:, 2] + np.where(left, -half, half)
+        return poses[:, :2] + 0.6 * self.radius * np.column_stack([np.cos(bearing),
+                                                                  np.sin(bearing)])
 
     def attack_move(self, d: Decision) -> NDArray[np.float64]:
         away = d.attacker - d.next_pose[:2]
