@@ -151,7 +151,9 @@ def test_macro_p2_waits_for_a_victim_on_its_far_side_from_the_trap(dwa_learning)
     on its left, and a DWA victim turns away from what it senses."""
     planner = _planner(dwa_learning.model, oracle=True)
     now = VictimEstimate(np.array([2.0, 2.0, np.pi / 4]), np.array([0.6, 0.0, 0.0]))
-    spot = planner.before_attack(now, np.array([12.0, 0.0]))
+    planner.before_attack(now, np.array([12.0, 0.0]))  # the grid's first half scored
+    assert planner.wait_target is None
+    spot = planner.before_attack(now, np.array([12.0, 0.0]))  # and the second: chosen
     assert planner.wait_target is not None and np.array_equal(spot, planner.wait_target)
     u = np.array([1.0, 1.0]) / np.sqrt(2.0)
     along, beside = float(spot @ u), float(spot @ (-u[1], u[0]))
@@ -161,8 +163,33 @@ def test_macro_p2_waits_for_a_victim_on_its_far_side_from_the_trap(dwa_learning)
     assert along <= 8.5 * np.sqrt(2.0) + 0.5 * radius + 1e-9
     assert -0.6 * radius - 1e-9 <= beside < 0.0
     assert beside / (0.2 * radius) == pytest.approx(round(beside / (0.2 * radius)), abs=1e-9)
+    assert len(planner.plan_ms) == 2  # one decision per half of the grid
     # the attack starts once the victim comes within D + eta of the waiting attacker
     close = VictimEstimate(np.array([*(spot - (radius + eta - 0.05) * u), np.pi / 4]),
                            np.array([0.6, 0.0, 0.0]))
     assert planner.before_attack(close, spot) is None
     assert planner.entry_rule == "wait spot"
+
+
+def test_macro_p2s_escort_pushes_from_beside_the_victim_away_from_the_trap(dwa_learning):
+    """A victim at the origin heading along x with the trap on its left (and one with the trap
+    on its right): the escort's spot is 0.6 D^ out at half the learned half-angle to its
+    right (left); the catch-up from the spot itself is nothing."""
+    planner = _planner(dwa_learning.model)
+    half = 0.5 * max(abs(a) for a in planner.alpha)
+    r = 0.6 * planner.radius
+    for trap, side in (((0.0, 5.0), -1.0), ((0.0, -5.0), 1.0)):
+        planner.trap = np.array(trap)
+        spot = planner.pushing_spot(np.array([[0.0, 0.0, 0.0]]))[0]
+        assert spot == pytest.approx([r * np.cos(half), side * r * np.sin(half)])
+    # rotated and shifted alike
+    th = 1.1
+    pose = np.array([[3.0, -2.0, th]])
+    planner.trap = pose[0, :2] + 5.0 * np.array([np.cos(th + 1.0), np.sin(th + 1.0)])  # left
+    spot = planner.pushing_spot(pose)[0]
+    assert spot == pytest.approx(pose[0, :2] + r * np.array([np.cos(th - half),
+                                                            np.sin(th - half)]))
+    planner.turn_radius = 1.0
+    at_spot = planner.cost_to_go(pose, spot[None], 0.6)[0]
+    beyond = planner.cost_to_go(pose, spot[None] + (0.0, 1.2), 0.6)[0]
+    assert beyond - at_spot == pytest.approx(1.2 / ((planner.mu - 0.6) * planner.period))

@@ -16,7 +16,9 @@ P2's objective ||u_a||_0, counted exactly (a step is active when the attacker mo
 small price on time so that of two plans with the same activity the faster wins. The
 cost-to-go is what an always-moving escort would still need, in active steps: the victim's
 shortest path to the trap with its turning radius under attack (a Dubins circle-then-line
-path) at its speed, plus the attacker's catch-up to it. Only instants at which every
+path) at its speed, plus the attacker's catch-up to the spot an escort pushes from (beside
+the victim, on its side away from the trap: a victim turns away from what it senses, so an
+attacker left on the wrong side must first come round). Only instants at which every
 constraint held so far count: (27b) by construction (the attacker moves at most mu T~),
 (27d) ``eta_1 <= ||p_a - p_v|| <= eta_2`` along the rollout, and the victim not at its goal. A
 rollout that reaches the trap ends there at no cost-to-go.
@@ -36,11 +38,19 @@ The turning radius under attack is learned, not set: the predictor is asked how 
 attacker holding one spot in the victim's frame can turn it (``AttackPlanner.
 probe_turn_radius``), at the victim's estimated speed.
 
-The start is part of the plan, as for every MPC planner: the attack starts at the point p_s on
-T_g (between the victim's start and the entry point p_e of Definition 1) from which the victim's
-path to the trap at that turning radius is shortest, so no lead is set by hand (``lead``
-overrides it). At the start the attacker goes straight into its first plan (no eq. (21)
-approach first).
+The start is part of the plan. With ``plan_wait`` (the default) the attacker may wait on a
+spot ahead of the victim beside T_g and let the victim drive into its sector: a grid of such
+spots is rolled out as the macro-actions are (the attacker goes there and stands), the attack
+counted from the instant the victim comes within D^ + eta of it, and the best spot is taken
+when it beats the escort from the fallback start; the grid is scored over two sensor periods
+(half in each, so that each decision stays within the control period), and the choice is
+made again every ``replan_every`` periods while the victim comes. The attack starts (a_s)
+when the victim comes within D^ + eta of the waiting attacker (``entry_rule`` "wait spot").
+The fallback, and the start without ``plan_wait``, is every MPC planner's: the point p_s on
+T_g (between the victim's start and the entry point p_e of Definition 1) from which the
+victim's path to the trap at that turning radius is shortest, so no lead is set by hand
+(``lead`` overrides both).
+At the start the attacker goes straight into its first plan (no eq. (21) approach first).
 """
 
 from __future__ import annotations
@@ -58,6 +68,7 @@ from mpcattack.planners.mpc_p2 import MPCP2
 from mpcattack.protocols import PlannerStats
 
 WAIT_AHEAD = 12  # spots along T_g on the wait grid, every D^ / 4: 3 D^ of track
+WAIT_PARTS = 2  # the wait grid is scored over this many sensor periods (each within one)
 
 
 class MacroP2(MPCP2):
@@ -97,6 +108,7 @@ class MacroP2(MPCP2):
         self.active_decisions = 0  # the L0 count of P2, as the planner executes it
         self.wait_target: NDArray[np.float64] | None = None  # the spot of a wait plan
         self.wait_age = 0  # periods since the wait plan was chosen
+        self.wait_best: tuple[float, NDArray[np.float64] | None] = (np.inf, None)
 
     def on_knowledge(self) -> None:
         """The NLP (``RecedingHorizon``) and the macro-action rollouts, from what the planner
@@ -210,9 +222,17 @@ class MacroP2(MPCP2):
             return super().before_attack(now, p_a)
         self._reachable_start(now, p_a)  # the fallback start p_s, kept current
         speed = float(now.vel[0])
-        if speed > 0.0 and self.turn_radius is not None and self.wait_age % self.replan_every == 0:
+        part = self.wait_age % self.replan_every
+        if speed > 0.0 and self.turn_radius is not None and part < WAIT_PARTS:
             tic = time.perf_counter()
-            self.wait_target = self._plan_wait(now, p_a, speed)
+            best = self._plan_wait(now, p_a, speed, part)
+            if part == 0 or best[0] < self.wait_best[0]:
+                self.wait_best = best
+            if part == WAIT_PARTS - 1:  # the whole grid is scored: choose
+                start = np.array([*self.start_point, np.arctan2(*self.track_dir[::-1])])
+                escort = float(self.cost_to_go(
+                    start[None], (self.start_point + self.start_offset)[None], speed)[0])
+                self.wait_target = self.wait_best[1] if self.wait_best[0] < escort else None
             self.plan_ms.append(1e3 * (time.perf_counter() - tic))  # a decision's compute too
         self.wait_age += speed > 0.0
         if self.wait_target is None:
@@ -225,26 +245,28 @@ class MacroP2(MPCP2):
             return None
         return self.wait_target
 
-    def _plan_wait(self, now, p_a: NDArray, speed: float) -> NDArray[np.float64] | None:
-        """The best spot to wait on, or None: a grid of spots ahead of the victim along T_g
-        (``WAIT_AHEAD`` of them every D^ / 4, from D^ + eta ahead of it, none more than D^ / 2
-        past p_e) and beside it (``beside`` D^), each rolled out over twice ``horizon_s`` with
-        the attacker going there at mu and standing and the victim driving on; the attack
-        counts from the instant the victim is within D^ + eta. A spot is chosen when its best
-        cost beats the escort's from the planned start p_s. The grid's shape is fixed, so the
-        batched rollout is built (and compiled) once."""
+    def _plan_wait(self, now, p_a: NDArray, speed: float, part: int
+                   ) -> tuple[float, NDArray[np.float64] | None]:
+        """The best cost and spot of one part of the wait grid ((inf, None) if none holds). The
+        grid: ``WAIT_AHEAD`` spots along T_g every D^ / 4 from D^ + eta ahead of the victim
+        (none more than D^ / 2 past p_e), each also ``beside`` D^ off T_g; part ``part`` of
+        ``WAIT_PARTS`` holds every ``WAIT_PARTS``-th row along. Each spot is rolled out over
+        twice ``horizon_s`` with the attacker going there at mu and standing, the victim
+        driving on; the attack counts from the instant the victim is within D^ + eta. The
+        parts share one shape, so the batched rollout is built (and compiled) once."""
         u = self.track_dir
         left = np.array([-u[1], u[0]])
         along_v = float((now.position - self.start) @ u)
         along_e = float((self.entry.position - self.start) @ u)
-        alongs = along_v + self.radius + self.eta + 0.25 * self.radius * np.arange(WAIT_AHEAD)
+        rows = np.arange(part, WAIT_AHEAD, WAIT_PARTS)
+        alongs = along_v + self.radius + self.eta + 0.25 * self.radius * rows
         beside = np.unique(self.grid_d[:, 1]) * self.radius
         spots = (self.start + alongs[:, None, None] * u
                  + beside[None, :, None] * left).reshape(-1, 2)
         usable = (np.repeat(alongs, len(beside)) <= along_e + 0.5 * self.radius) & (
             self.clear_of_statics(spots))
         if not usable.any():
-            return None
+            return np.inf, None
         victim, attacker = self.roller.waypoint_rollouts(now.pose, now.vel, p_a, spots,
                                                          2 * self.n_roll, self.reach)
         near = np.hypot(*(attacker - victim[:, :, :2]).transpose(2, 0, 1)) <= (
@@ -252,10 +274,7 @@ class MacroP2(MPCP2):
         cost = self.score(victim, attacker, p_a, speed, np.cumsum(near, axis=1) > 0)
         cost[~usable] = np.inf
         b, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
-        start = np.array([*self.start_point, np.arctan2(u[1], u[0])])
-        escort = float(self.cost_to_go(start[None], (self.start_point + self.start_offset)[None],
-                                       speed)[0])
-        return spots[b] if cost[b, j] < escort else None
+        return float(cost[b, j]), spots[b]
 
     def _escort(self, d: Decision) -> NDArray[np.float64]:
         """Escort (mpc-p2's move) until the next replan."""
