@@ -66,6 +66,7 @@ from mpcattack.model.prediction import from_body
 from mpcattack.planners.attack import Decision
 from mpcattack.planners.mpc_p2 import MPCP2
 from mpcattack.protocols import PlannerStats
+from mpcattack.tracking import VictimEstimate
 
 WAIT_AHEAD = 12  # spots along T_g on the wait grid, every D^ / 4: 3 D^ of track
 WAIT_PARTS = 2  # the wait grid is scored over this many sensor periods (each within one)
@@ -107,7 +108,7 @@ class MacroP2(MPCP2):
         self.idle_decisions = self.escort_decisions = self.replans = self.strays = 0
         self.active_decisions = 0  # the L0 count of P2, as the planner executes it
         self.wait_target: NDArray[np.float64] | None = None  # the spot of a wait plan
-        self.wait_age = 0  # periods since the wait plan was chosen
+        self.wait_age = 0  # periods the victim was seen moving before the attack
         self.wait_best: tuple[float, NDArray[np.float64] | None] = (np.inf, None)
 
     def on_knowledge(self) -> None:
@@ -212,7 +213,8 @@ class MacroP2(MPCP2):
         cost = active + self.time_weight * np.cumsum(counted, axis=1) + togo
         return np.where(ok & counted & ~after, cost, np.inf)
 
-    def before_attack(self, now, p_a):
+    def before_attack(self, now: VictimEstimate, p_a: NDArray[np.float64]
+                      ) -> NDArray[np.float64] | None:
         """With a planned start and ``plan_wait``: the attacker may instead wait on a spot
         ahead of the victim beside T_g, chosen by the same rollouts (:meth:`_plan_wait`), and
         the attack starts when the victim comes within D^ + eta of it; otherwise, and when no
@@ -245,7 +247,7 @@ class MacroP2(MPCP2):
             return None
         return self.wait_target
 
-    def _plan_wait(self, now, p_a: NDArray, speed: float, part: int
+    def _plan_wait(self, now: VictimEstimate, p_a: NDArray, speed: float, part: int
                    ) -> tuple[float, NDArray[np.float64] | None]:
         """The best cost and spot of one part of the wait grid ((inf, None) if none holds). The
         grid: ``WAIT_AHEAD`` spots along T_g every D^ / 4 from D^ + eta ahead of the victim
