@@ -95,6 +95,7 @@ class MacroP2(MPCP2):
             raise ValueError(f"togo_weight: must be in (0, 1] (got {togo_weight})")
         self.horizon_s, self.time_weight = float(horizon_s), float(time_weight)
         self.grid_d = np.array([(a, b) for a in ahead for b in beside], dtype=float).reshape(-1, 2)
+        self.beside_d = np.unique(np.asarray(beside, dtype=float))  # the wait grid's offsets
         self.replan_every, self.replan_tolerance = int(replan_every), float(replan_tolerance)
         self.escort_every = int(escort_every)
         self.togo_weight = float(togo_weight)
@@ -220,9 +221,9 @@ class MacroP2(MPCP2):
         the attack starts when the victim comes within D^ + eta of it; otherwise, and when no
         such spot beats the escort from the planned start p_s, the start rule of every MPC
         planner."""
+        fallback = super().before_attack(now, p_a)  # p_s kept current, and its start rule
         if not (self.plan_wait and self.planned_start):
-            return super().before_attack(now, p_a)
-        self._reachable_start(now, p_a)  # the fallback start p_s, kept current
+            return fallback
         speed = float(now.vel[0])
         part = self.wait_age % self.replan_every
         if speed > 0.0 and self.turn_radius is not None and part < WAIT_PARTS:
@@ -238,7 +239,7 @@ class MacroP2(MPCP2):
             self.plan_ms.append(1e3 * (time.perf_counter() - tic))  # a decision's compute too
         self.wait_age += speed > 0.0
         if self.wait_target is None:
-            return None if self._entered(now.position) else self._waiting_target(now.pose)
+            return fallback
         u = self.track_dir
         if np.hypot(*(now.position - p_a)) <= self.radius + self.eta or float(
                 (now.position - self.wait_target) @ u) >= 0.0:
@@ -262,7 +263,7 @@ class MacroP2(MPCP2):
         along_e = float((self.entry.position - self.start) @ u)
         rows = np.arange(part, WAIT_AHEAD, WAIT_PARTS)
         alongs = along_v + self.radius + self.eta + 0.25 * self.radius * rows
-        beside = np.unique(self.grid_d[:, 1]) * self.radius
+        beside = self.beside_d * self.radius
         spots = (self.start + alongs[:, None, None] * u
                  + beside[None, :, None] * left).reshape(-1, 2)
         usable = (np.repeat(alongs, len(beside)) <= along_e + 0.5 * self.radius) & (
